@@ -18,10 +18,12 @@ from ..errors import InputError
 from ..model import DAMPING_MODELS, Carrier, CoupledSystem, EquipmentUnit, Excitation, Source
 from .config_provenance import Provenance, file_row, modes_summary, source_rows
 from .config_reader import MISSING, Problems, Table, suggest
+from .config_fe_carrier import FE_CARRIER_KEYS, FE_CARRIER_KINDS, read_fe_carrier
+from .config_units import UNIT_KIND_KEYS, UNIT_KINDS, read_unit_kind
 
 __all__ = ["FrequencySettings", "CarrierSettings", "read_frequency", "read_system"]
 
-CARRIER_KINDS = ("file", "plate", "table")
+CARRIER_KINDS = ("file", "plate", "table") + FE_CARRIER_KINDS
 #: unit names: letters, digits, '_' and '-' (no dots: "unit:NAME.field" targets)
 UNIT_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
@@ -29,10 +31,10 @@ _FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing")
 _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "length_x_m", "length_y_m",
                  "first_frequency_hz", "bending_stiffness_nm", "damping", "q", "damping_model",
                  "max_frequency_hz", "use_residual", "damped_residual", "stiffness_damping_beta_s", "n_terms",
-                 "direction", "points", "surface_spacing_m", "description", "source")
+                 "direction", "points", "surface_spacing_m", "description", "source") + FE_CARRIER_KEYS
 _POINT_KEYS = ("name", "position_m")
-_UNIT_KEYS = ("name", "dof", "position_m", "total_mass_kg", "residual_mass_kg", "modes", "modes_file",
-              "q", "damping", "description", "source")
+_UNIT_KEYS = ("kind", "name", "dof", "position_m", "total_mass_kg", "residual_mass_kg", "modes", "modes_file",
+              "q", "damping", "description", "source") + UNIT_KIND_KEYS
 _EXC_KEYS = ("direction", "spec", "start", "segments", "psd_file", "generic", "scale_db", "name",
              "forces", "coherence", "acoustic", "source")
 _ACOUSTIC_KEYS = ("spl", "bands", "oaspl_db", "field", "sound_speed_m_s", "density_kg_m3", "blocking_factor",
@@ -110,6 +112,9 @@ class _UnitSpec:
     modes: list[tuple[float, float, float]] | None
     total_mass_kg: float | None
     residual_mass_kg: float | None
+    #: a unit of another kind (config_units.read_unit_kind): has .name, .path, .n_modes, .dofs,
+    #: .points [(dof label, [x, y] m)] for a plate carrier, and .build(carrier) -> unit
+    builder: object | None = None
 
 
 # --------------------------------------------------------------------------- frequency
@@ -192,6 +197,14 @@ def _read_unit(t: Table, plate: bool, names_seen: set[str]) -> _UnitSpec | None:
             name = None
         else:
             names_seen.add(name)
+    kind = t.string("kind", "modes", choices=UNIT_KINDS)
+    if kind is None:
+        return None
+    if kind != "modes":
+        builder = read_unit_kind(t, kind, name, plate)
+        if name is None:
+            return None
+        return _UnitSpec(name, None, None, t.path, None, None, None, builder)
     dof = t.string("dof", f"{name}.z" if name else None)
     position = None
     if plate:
@@ -286,8 +299,10 @@ def _plate_carrier(t: Table, units: list[_UnitSpec], points: list[tuple[str, lis
         return None, {}
     if None in (a, b, mass, stiff, model, damping, max_f, n_terms) or not complete:
         return None, {}
-    labels = [u.dof for u in units] + [p[0] for p in points]
-    xy = [u.position for u in units] + [p[1] for p in points]
+    unit_points = [(u.path, pt) for u in units
+                   for pt in (u.builder.points if u.builder is not None else [(u.dof, u.position)])]
+    labels = [pt[0] for _, pt in unit_points] + [p[0] for p in points]
+    xy = [pt[1] for _, pt in unit_points] + [p[1] for p in points]
     dupes = sorted({d for d in labels if labels.count(d) > 1})
     if dupes:
         t.problems.add("units", f"interface DOF labels {dupes} are used twice on the plate; expected one label "
@@ -297,7 +312,7 @@ def _plate_carrier(t: Table, units: list[_UnitSpec], points: list[tuple[str, lis
         t.add(None, "a plate carrier needs at least one unit (or carrier.points) to place its DOFs")
         return None, {}
     ok = True
-    for (lab, (x, y)), path in zip(zip(labels, xy), [u.path for u in units] + ["carrier.points"] * len(points)):
+    for (lab, (x, y)), path in zip(zip(labels, xy), [p for p, _ in unit_points] + ["carrier.points"] * len(points)):
         if not (0 <= x <= a and 0 <= y <= b) if a and b else False:
             t.problems.add(f"{path}.position_m", f"[{x:g}, {y:g}] m lies outside the plate "
                            f"[0, {a:g}] x [0, {b:g}] m")
@@ -720,10 +735,12 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
                    "or kind = 'plate'")
         if kind is not None:
             bad = {"file": ("length_x_m", "length_y_m", "first_frequency_hz", "bending_stiffness_nm", "n_terms",
-                            "modes_file", "compliance_file", "mass_kg", "points", "direction"),
+                            "modes_file", "compliance_file", "mass_kg", "points", "direction") + FE_CARRIER_KEYS,
                    "table": ("file", "length_x_m", "length_y_m", "first_frequency_hz", "bending_stiffness_nm",
-                             "n_terms", "points"),
-                   "plate": ("file", "modes_file", "compliance_file", "direction")}[kind]
+                             "n_terms", "points") + FE_CARRIER_KEYS,
+                   "plate": ("file", "modes_file", "compliance_file", "direction") + FE_CARRIER_KEYS}.get(
+                kind, ("modes_file", "compliance_file", "length_x_m", "length_y_m", "first_frequency_hz",
+                       "bending_stiffness_nm", "n_terms", "points", "direction"))
             for k in bad:
                 if ct.has(k):
                     ct.add(k, f"not used by a carrier of kind {kind!r}")
@@ -732,8 +749,9 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
     unit_tables = root.tables("units", _UNIT_KEYS)
     seen: set[str] = set()
     named = [s for ut in unit_tables if (s := _read_unit(ut, plate, seen)) is not None]
-    unit_modes = {s.name: None if s.modes is None else len(s.modes) for s in named}
-    specs = [s for s in named if s.modes is not None]
+    unit_modes = {s.name: (s.builder.n_modes if s.builder is not None else None if s.modes is None else len(s.modes))
+                  for s in named}
+    specs = [s for s in named if s.modes is not None or s.builder is not None]
     raw_units = root.raw("units", [])
     complete_units = len(specs) == len(unit_tables) == (len(raw_units) if isinstance(raw_units, list) else 1)
 
@@ -772,7 +790,10 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
                                            complete_units, spacing if acoustic else None)
             max_f = None if carrier is None else float(carrier.natural_frequency_hz.max())
         else:
-            carrier, meta = _file_carrier(ct) if kind == "file" else _table_carrier(ct)
+            if kind in FE_CARRIER_KINDS:  # the analyst's own FE model (config_fe_carrier)
+                carrier, meta = read_fe_carrier(ct, kind, freq)
+            else:
+                carrier, meta = _file_carrier(ct) if kind == "file" else _table_carrier(ct)
             max_f = ct.number("max_frequency_hz", None, unit="Hz", gt=0)
             if carrier is not None and max_f is not None:
                 try:
@@ -802,6 +823,12 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
     units = []
     if carrier is not None:
         for s in specs:
+            if s.builder is not None:
+                try:
+                    units.append(s.builder.build(carrier))
+                except InputError as exc:
+                    problems.add(s.path, str(exc))
+                continue
             if s.dof not in carrier.dof_labels:
                 problems.add(f"{s.path}.dof", f"{s.dof!r} is not a carrier DOF{suggest(s.dof, carrier.dof_labels)}; "
                              f"carrier DOFs are {list(carrier.dof_labels)}")
@@ -813,10 +840,11 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
                 problems.add(s.path, str(exc))
         used = {}
         for s in specs:
-            if s.dof in used and s.dof in carrier.dof_labels:
-                problems.add(f"{s.path}.dof", f"{s.dof!r} already carries unit {used[s.dof]!r}; expected one unit "
-                             "per interface DOF")
-            used.setdefault(s.dof, s.name)
+            for d in (s.builder.dofs if s.builder is not None else [s.dof]):
+                if d in used and d in carrier.dof_labels:
+                    problems.add(f"{s.path}.dof", f"{d!r} already carries unit {used[d]!r}; expected one unit "
+                                 "per interface DOF")
+                used.setdefault(d, s.name)
 
     rows: list[Provenance] = []
     if ct is not None and kind is not None:
