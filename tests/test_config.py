@@ -19,6 +19,13 @@ DATA = Path(__file__).resolve().parent / "data"
 QUICK = STUDIES / "quick.toml"
 
 
+
+def _study_docs() -> str:
+    """docs/study_file.md and the pages it links for the other unit and carrier kinds
+    (docs/study_file_*.md)."""
+    docs = ROOT / "docs"
+    return "\n".join(p.read_text() for p in [docs / "study_file.md", *sorted(docs.glob("study_file_*.md"))])
+
 def _problems(path) -> list[str]:
     with pytest.raises(StudyError) as info:
         load_study(path)
@@ -514,14 +521,14 @@ def test_parameter_set_over_carrier_modes(tmp_path):
 @pytest.mark.parametrize("name", ["quick.toml", "metop_panel_uq_plate.toml"])
 def test_every_unknown_key_suggestion_is_a_real_key(name):
     # the docs list every key; each section name in the shipped files is documented
-    doc = (ROOT / "docs" / "study_file.md").read_text()
+    doc = _study_docs()
     text = (STUDIES / name).read_text()
     for section in set(re.findall(r"^\[+([a-z_.]+)\]+", text, flags=re.M)):
         assert f"[{section}]" in doc or f"[[{section}]]" in doc, section
 
 
 def test_minimal_example_of_the_docs_loads(tmp_path):
-    doc = (ROOT / "docs" / "study_file.md").read_text()
+    doc = _study_docs()
     block = doc.split("## A minimal study")[1].split("```toml\n")[1].split("```")[0]
     path = tmp_path / "minimal.toml"
     path.write_text(block)
@@ -533,7 +540,7 @@ def test_minimal_example_of_the_docs_loads(tmp_path):
 def test_every_key_is_documented():
     from impmob_uq.study import config_params, config_system
 
-    doc = (ROOT / "docs" / "study_file.md").read_text()
+    doc = _study_docs()
     keys = set()
     for mod, names in ((config_system, ("_FREQ_KEYS", "_CARRIER_KEYS", "_UNIT_KEYS", "_EXC_KEYS",
                                         "_FORCE_KEYS", "_SEGMENT_KEYS", "_POINT_KEYS")),
@@ -547,7 +554,7 @@ def test_every_key_is_documented():
 def test_every_key_of_the_other_kinds_is_documented():
     from impmob_uq.study import config_kinds
 
-    doc = (ROOT / "docs" / "study_file.md").read_text()
+    doc = _study_docs()
     keys = set()
     for n in ("TWO_DOF_KEYS", "_RATIO_KEYS", "_FRF_KEYS", "FE_KEYS", "_PANEL_KEYS", "_ANALYSIS_KEYS",
               "_FE_UNITS_KEYS", "_FE_UNIT_KEYS", "_SWEEP_KEYS"):
