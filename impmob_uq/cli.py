@@ -70,7 +70,7 @@ def cmd_run(args) -> int:
 
 
 #: columns of an uncertainty study's closing summary, in print order
-SUMMARY_COLUMNS = ("unit", "nominal_grms", "P95_grms", "mpe_grms", "qualification_grms", "blanket_grms",
+SUMMARY_COLUMNS = ("load_case", "unit", "nominal_grms", "P95_grms", "mpe_grms", "qualification_grms", "blanket_grms",
                    "overtest_db", "top_parameter")
 
 
