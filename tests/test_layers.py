@@ -26,7 +26,7 @@ LAYERS = [  # (module prefix, layer); the longest matching prefix wins
     ("impmob_uq.uq", 3), ("impmob_uq.stats", 3), ("impmob_uq.levels", 3), ("impmob_uq.runner", 3),
     ("impmob_uq.study", 4),
     ("impmob_uq.io.results", 5), ("impmob_uq.study.report", 5), ("impmob_uq.study.plots", 5),
-    ("impmob_uq.study.plots_levels", 5),
+    ("impmob_uq.study.plots_levels", 5), ("impmob_uq.study.report_load_cases", 5),
     ("impmob_uq.cli", 5), ("impmob_uq", 5),
 ]
 

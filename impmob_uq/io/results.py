@@ -94,6 +94,27 @@ def _write_study_files(result, folder: Path) -> None:
         _write_text(folder / "levels" / "UNDER-COVERS.txt", "\n".join(result.messages) + "\n")
 
 
+def _write_load_cases(result, folder: Path, *, report: bool, quiet: bool) -> None:
+    """``<study>/<case>/`` per load case (a complete results folder each), then ``study.toml``,
+    ``load_cases_summary.csv``, ``manifest.json`` and the side-by-side report."""
+    for sub in result.cases.values():
+        write_results(sub, folder, report=report, quiet=True)
+        info = folder / sub.name / "run_info.json"
+        info.unlink(missing_ok=True)  # the case timings go to the study's run_info.json
+    (folder / "study.toml").write_text(result.study.text, encoding="utf-8", newline="\n")
+    write_table(result.summary, folder / "load_cases_summary.csv",
+)
+    manifest = dict(result.manifest)
+    (folder / "manifest.json").write_text(_json(manifest), encoding="utf-8")
+    if report:
+        from ..study.report_load_cases import build_load_cases_report
+
+        build_load_cases_report(folder, quiet=quiet)
+    manifest["files"] = sorted({str(p.relative_to(folder)) for p in folder.rglob("*")
+                                if p.is_file() and p.name != "run_info.json"} | {"manifest.json"})
+    (folder / "manifest.json").write_text(_json(manifest), encoding="utf-8")
+
+
 def _json(obj) -> str:
     return json.dumps(obj, indent=1, sort_keys=False) + "\n"
 
@@ -126,6 +147,8 @@ def write_results(result, results_root="results", *, report: bool = True, quiet:
         with phase(f"writing {final}", enabled=not quiet):
             if hasattr(result, "write"):
                 result.write(partial)
+            elif hasattr(result, "cases"):  # a study with load cases: a folder per case, then the axes side by side
+                _write_load_cases(result, partial, report=report, quiet=quiet)
             else:
                 _write_study_files(result, partial)
                 manifest = dict(result.manifest)
@@ -448,7 +471,8 @@ class ResultsFolder:
 
         From ``input_spec.csv`` / ``levels/input_spec.csv`` (``frequency_hz``, ``asd``) when the
         runner writes one, else from ``[excitation]`` of the study copy ``study.toml`` (``spec``,
-        ``start`` + ``segments`` or ``generic``, with ``scale_db``). Anything else: None.
+        ``start`` + ``segments`` or ``generic``, with ``scale_db``; in a load case's folder, from
+        that case of ``[[load_cases]]``). Anything else: None.
         """
         for name in ("input_spec", "levels/input_spec"):
             t = self.frame(name)
@@ -465,7 +489,11 @@ class ResultsFolder:
         from impmob_uq.levels.spec import gevs_component_acceptance, gevs_component_qualification
 
         try:
-            exc = tomllib.loads(text).get("excitation", {})
+            cfg = tomllib.loads(text)
+            exc = cfg.get("excitation", {})
+            if not exc and "load_cases" in cfg:  # a load case's folder: its own case's input
+                case = self.manifest().get("study")
+                exc = next((c for c in cfg["load_cases"] if c.get("name") == case), {})
             name = str(exc.get("name", "") or "input")
             if "spec" in exc:
                 spec = BreakpointSpec.from_pairs(exc["spec"], name=name)

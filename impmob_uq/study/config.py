@@ -35,7 +35,7 @@ import json
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,7 @@ import numpy as np
 from ..errors import InputError
 from ..model import CoupledSystem
 from ..uq.parameters import ParameterSpace
+from .config_load_cases import read_load_cases
 from .config_kinds import (
     FE_KEYS,
     FEValidationStudy,
@@ -86,7 +87,7 @@ __all__ = [
     "LevelSettings",
 ]
 
-_TOP_KEYS = ("study", "frequency", "carrier", "units", "excitation", "parameters", "parameter_sets",
+_TOP_KEYS = ("study", "frequency", "carrier", "units", "excitation", "load_cases", "parameters", "parameter_sets",
              "sampling", "run", "outputs", "levels")
 
 
@@ -170,6 +171,20 @@ class Study(StudyIdentity):
     levels: LevelSettings
     notes: tuple[str, ...] = field(default=())
     provenance: tuple = field(default=())
+    load_cases: tuple = field(default=())
+
+    def for_load_case(self, name: str) -> "Study":
+        """The study of one load case (``[[load_cases]]``): the same carrier, units, parameters,
+        designs and seed, with that case's base input as the excitation. Its name is the
+        case's name (the results sub-folder)."""
+        case = next((c for c in self.load_cases if c.name == name), None)
+        if case is None:
+            raise InputError(f"load case {name!r}: not a load case of study {self.info.name!r}; expected one of "
+                             f"{[c.name for c in self.load_cases]}")
+        desc = f"{self.info.name}, load case {case.name}: base input along {case.direction}" + (
+            f" ({case.description})" if case.description else "")
+        return replace(self, info=replace(self.info, name=case.name, description=desc),
+                       system=replace(self.system, excitation=case.excitation), load_cases=())
 
     @property
     def parameter_modes(self) -> tuple[str, ...]:
@@ -282,7 +297,8 @@ def _parse_uq(src: _Source, problems: Problems, kind: str) -> Study | None:
     info = read_info(root, src.default_name, "uq")
     freq = read_frequency(root)
     provenance: list = []
-    system, carrier_settings, unit_modes, notes = read_system(root, freq, provenance)
+    cases = read_load_cases(root, freq, provenance)
+    system, carrier_settings, unit_modes, notes = read_system(root, freq, provenance, cases)
     n_carrier = None if carrier_settings is None else carrier_settings.n_modes
     space, targets, heritage = read_parameters(root, system, unit_modes, n_carrier, provenance)
     seed, designs = read_sampling(root)
@@ -304,7 +320,7 @@ def _parse_uq(src: _Source, problems: Problems, kind: str) -> Study | None:
         frequency=freq, f_hz=freq.f_hz, carrier=carrier_settings, system=system, space=space,
         parameter_targets={n: targets[n] for n in space.names}, heritage=heritage, seed=seed,
         designs=designs, run=run, outputs=outputs, levels=levels, notes=tuple(notes),
-        provenance=tuple(provenance),
+        provenance=tuple(provenance), load_cases=tuple(cases or ()),
     )
     study.f_hz.setflags(write=False)
     return study

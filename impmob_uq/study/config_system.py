@@ -703,8 +703,13 @@ def _with_acceptance(system: CoupledSystem, f_max_hz: float) -> CoupledSystem:
 
 
 # --------------------------------------------------------------------------- system
-def read_system(root: Table, freq: FrequencySettings | None, provenance: list | None = None):
+def read_system(root: Table, freq: FrequencySettings | None, provenance: list | None = None,
+                load_cases: list | None = None):
     """Read ``[carrier]``, ``[[units]]`` and ``[excitation]``; build the nominal system.
+
+    ``load_cases`` (from :func:`~impmob_uq.study.config_load_cases.read_load_cases`) replace
+    ``[excitation]``: the nominal system carries the first case's base input, and every case's
+    direction is checked against the carrier's base directions.
 
     ``provenance``, when given, receives the :class:`~impmob_uq.study.config_provenance.Provenance`
     rows of the carrier, its data files, the units and the excitation (their ``source`` keys).
@@ -851,7 +856,17 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
         rows += _carrier_rows(ct, kind, carrier, meta)
     for ut in unit_tables:
         rows += _unit_rows(ut)
-    exc, forces = _read_excitation(root, freq, None if carrier is None else carrier.direction_labels, rows)
+    if load_cases is None:
+        exc, forces = _read_excitation(root, freq, None if carrier is None else carrier.direction_labels, rows)
+    else:
+        from .config_load_cases import check_directions
+
+        exc, forces = None, []
+        if root.has("excitation"):
+            problems.add("excitation", "not with [[load_cases]]: each load case gives its own base input; move the "
+                         "input spectrum into the load cases")
+        elif load_cases and (carrier is None or check_directions(root, load_cases, carrier.direction_labels)):
+            exc = ([load_cases[0].source_tuple()], None, [])
     if exc is not None and carrier is not None and any(src[0] == "acoustic" for src in exc[0]):
         if carrier.surface is None:
             problems.add("excitation.acoustic", f"the carrier (kind {kind!r}) has no surface data (mode shapes on a "

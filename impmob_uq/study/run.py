@@ -28,6 +28,7 @@ from ..solver import solve
 from . import summaries
 from .config import Study
 from .levels_stage import compute_levels
+from .load_cases import run_load_cases
 from .result import StudyResult
 
 BAND_FRACTIONS = {"third_octave": 3, "sixth_octave": 6, "octave": 1}
@@ -68,6 +69,10 @@ def run_study(
     """
     if not isinstance(study, Study):
         return _run_other_kind(study, quiet=quiet)
+    if study.load_cases:  # one run per base-input axis (study/load_cases.py)
+        return run_load_cases(study, run_study, chunk_dir=chunk_dir, quiet=quiet, n_monte_carlo=n_monte_carlo,
+                              n_sobol=n_sobol, n_morris=n_morris, n_jobs=n_jobs, backend=backend,
+                              scheduler_address=scheduler_address, resume=resume, fail_fast=fail_fast)
     t0 = time.perf_counter()
     say = _Say(quiet)
     execution = _execution(study.run, n_jobs, backend, scheduler_address)
