@@ -85,7 +85,8 @@ def plot_unit_axes(case_folders: dict, unit: str, out_path) -> Path | None:
     vals = vals[np.isfinite(vals) & (vals > 0)]
     if vals.size:
         axes[0, 0].set_ylim(max(vals.min(), vals.max() * 1e-8) / 2, vals.max() * 3)
-    axes[0, -1].legend(loc="lower center", fontsize=7.5, frameon=False)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
     return _save(fig, out_path)
 
 
