@@ -474,26 +474,61 @@ class Carrier:
 
 
 # --------------------------------------------------------------------------- equipment
+#: what the solver needs of a unit (:func:`check_unit`); :class:`EquipmentUnit` is the modal one
+UNIT_PROTOCOL = ("name", "interface_dofs", "n_modes", "apparent_mass_matrix", "attachment", "reference_dofs",
+                 "total_mass_kg", "batch_shape")
+
+
 @dataclass(frozen=True)
 class EquipmentUnit:
     """Equipment unit described by its apparent mass at its interface (paper Sec. III.C, Eq. 16).
+
+    The unit protocol (what :func:`~impmob_uq.solver.solve` uses, :data:`UNIT_PROTOCOL`; other
+    unit classes, e.g. a measured apparent mass, implement the same attributes):
+
+    * ``name``; ``interface_dofs``: the k carrier DOF labels the unit attaches to;
+    * ``reference_dofs``: the d labels of the unit's own DOFs (its reference point's DOFs);
+      the interface DOFs themselves unless the unit has an ``attachment``;
+    * ``attachment``: ``None`` (the unit DOFs are the interface DOFs) or T (k, d), carrier
+      interface motion = T @ unit-DOF motion (a rigid base on several feet,
+      :mod:`impmob_uq.equipment.rigid`); the resultant on the unit is T^T F;
+    * ``apparent_mass_matrix(omega)`` -> (*b, n_freq, d, d) complex [kg, kg m, kg m^2];
+    * ``n_modes`` (0 allowed; modal-mass output channels only when > 0, and then the unit has
+      ``natural_frequency_hz``, ``damping_ratio``, ``participation`` and ``mode_labels``);
+    * ``total_mass_kg`` (or None) and ``batch_shape`` (leading sample axes).
 
     Parameters
     ----------
     name : str
         Unit name used in outputs and parameter names (``MEPED``).
     interface_dofs : sequence of str
-        Carrier DOF labels the unit is attached to (d = 1 to 6).
+        Carrier DOF labels the unit is attached to (1 to 6 without an ``attachment`` or a
+        ``boundary_stiffness``; any number with either).
     natural_frequency_hz : array (..., n_modes) [Hz]
-        Fixed-interface natural frequencies of the unit.
+        Fixed-interface natural frequencies of the unit (n_modes = 0 allowed: a rigid unit).
     damping_ratio : array (..., n_modes) [-]
         Viscous modal damping ratios xi_n (Q = 1 / (2 xi)).
     participation : array (..., n_modes, d) [kg^1/2 (translations), kg^1/2 m (rotations)]
-        Modal participation vectors L_n (rows of 1 x d, Eq. 16).
+        Modal participation vectors L_n (rows of 1 x d, Eq. 16), over the unit DOFs
+        (``reference_dofs``).
     residual_mass : array (..., d, d) [kg, kg m, kg m^2]
         Residual mass m_B of the higher modes (rigid mass minus the retained effective masses).
     total_mass_kg : float, optional [kg]
         Total mass, for reporting and force limits.
+    mode_labels : sequence of str, optional
+        Mode names (default ``f1``, ``f2``, ...).
+    attachment : array (k, d), optional [-, m]
+        T: motion of the k interface DOFs per unit motion of the d unit DOFs (the rigid-body
+        transformation of a unit on several feet); full column rank. ``None``: T = I.
+    reference_dofs : sequence of str, optional
+        Labels of the d unit DOFs (e.g. ``"BOX.z"``, ``"BOX.rx"``); required with an
+        ``attachment``; without one they are the interface DOFs (a given value is replaced).
+    boundary_stiffness : array (..., d, d), optional [N/m, N, N m/rad]
+        Stiffness K_bb of the unit's boundary DOFs with the fixed-interface modes held (the
+        Guyan stiffness of a Craig-Bampton unit on several boundary points, symmetric positive
+        semi-definite): the apparent mass gets the term -K_bb / omega^2. It acts on the absolute
+        boundary motion, so the base's rigid-body motions must lie in its null space (as they do
+        for the boundary stiffness of a free-free unit), else it is a spring to a fixed ground.
     """
 
     name: str
@@ -504,6 +539,9 @@ class EquipmentUnit:
     residual_mass: np.ndarray
     total_mass_kg: float | None = None
     mode_labels: tuple[str, ...] | None = None
+    attachment: np.ndarray | None = None
+    reference_dofs: tuple[str, ...] | None = None
+    boundary_stiffness: np.ndarray | None = None
 
     def __post_init__(self):
         s = object.__setattr__
@@ -511,11 +549,42 @@ class EquipmentUnit:
             raise InputError(f"unit.name: {self.name!r}; expected a non-empty string")
         nm = f"unit {self.name!r}"
         dofs = (self.interface_dofs,) if isinstance(self.interface_dofs, str) else tuple(self.interface_dofs)
-        if not 1 <= len(dofs) <= 6:
-            raise ShapeError(f"{nm}.interface_dofs: {dofs!r}; expected 1 to 6 interface DOF labels")
+        free_size = self.attachment is not None or self.boundary_stiffness is not None
+        if not dofs or (len(dofs) > 6 and not free_size):
+            raise ShapeError(f"{nm}.interface_dofs: {dofs!r}; expected 1 to 6 interface DOF labels (more only "
+                             "with an attachment or a boundary_stiffness)")
         if len(set(dofs)) != len(dofs):
             raise InputError(f"{nm}.interface_dofs: {dofs!r} repeats a DOF; expected distinct DOFs")
-        d = len(dofs)
+        tmat = None
+        if self.attachment is not None:
+            tmat = _array(f"{nm}.attachment", self.attachment, ndim_min=2)
+            if tmat.ndim != 2 or tmat.shape[0] != len(dofs):
+                raise ShapeError(f"{nm}.attachment: shape {tmat.shape}; expected (k, d) with k = {len(dofs)} "
+                                 f"interface DOFs {dofs}")
+            if self.reference_dofs is None:
+                raise InputError(f"{nm}.reference_dofs: missing; expected the labels of the {tmat.shape[1]} unit "
+                                 "DOFs the attachment T maps to the interface DOFs")
+        if tmat is None:  # the unit DOFs are the interface DOFs (a given value is replaced)
+            refs = dofs
+        else:
+            refs = (self.reference_dofs,) if isinstance(self.reference_dofs, str) else tuple(
+                str(r) for r in self.reference_dofs)
+            if len(set(refs)) != len(refs):
+                raise InputError(f"{nm}.reference_dofs: {refs!r} repeats a label; expected distinct labels")
+        d = len(refs)
+        if d > 6 and self.boundary_stiffness is None:
+            raise ShapeError(f"{nm}.reference_dofs: {d} unit DOFs; expected 1 to 6 (more only with a "
+                             "boundary_stiffness, a Craig-Bampton unit)")
+        if tmat is not None:
+            if tmat.shape[1] != d:
+                raise ShapeError(f"{nm}.attachment: shape {tmat.shape}; expected ({len(dofs)}, {d}) for the "
+                                 f"reference DOFs {refs}")
+            sv = np.linalg.svd(tmat, compute_uv=False)
+            rank = int(np.sum(sv > 1e-9 * max(float(sv[0]), 1e-300)))
+            if rank < d:
+                raise InputError(f"{nm}.attachment: rank {rank} < {d}; expected the feet to determine every unit DOF "
+                                 f"{refs} (feet that coincide or lie on one line cannot carry rotations)")
+            tmat.setflags(write=False)
         fn = _array(f"{nm}.natural_frequency_hz", self.natural_frequency_hz, ndim_min=1)
         _positive(f"{nm}.natural_frequency_hz", fn)
         n = fn.shape[-1]
@@ -524,11 +593,11 @@ class EquipmentUnit:
         _positive(f"{nm}.damping_ratio", xi, allow_zero=True)
         ln = _array(f"{nm}.participation", self.participation, ndim_min=1)
         if ln.ndim == 1:
-            ln = ln[:, None]
+            ln = ln[:, None] if ln.size else ln.reshape(0, d)
         if ln.shape[-2:] != (n, d):
             raise ShapeError(
                 f"{nm}.participation: shape {ln.shape}; expected (..., n_modes, d) = (..., {n}, {d}) for "
-                f"{n} modes and interface DOFs {dofs}"
+                f"{n} modes and unit DOFs {refs}"
             )
         mb = _array(f"{nm}.residual_mass", self.residual_mass, ndim_min=0)
         if mb.ndim == 0:
@@ -536,7 +605,15 @@ class EquipmentUnit:
         if mb.shape[-2:] != (d, d):
             raise ShapeError(f"{nm}.residual_mass: shape {mb.shape}; expected (..., {d}, {d})")
         _check_symmetric_psd(f"{nm}.residual_mass", mb, definite=False)
+        if self.boundary_stiffness is not None:
+            kb = _array(f"{nm}.boundary_stiffness", self.boundary_stiffness, ndim_min=2)
+            if kb.shape[-2:] != (d, d):
+                raise ShapeError(f"{nm}.boundary_stiffness: shape {kb.shape}; expected (..., {d}, {d})")
+            _check_symmetric_psd(f"{nm}.boundary_stiffness", kb, definite=False)
+            s(self, "boundary_stiffness", kb)
         s(self, "interface_dofs", dofs)
+        s(self, "reference_dofs", refs)
+        s(self, "attachment", tmat)
         s(self, "natural_frequency_hz", fn)
         s(self, "damping_ratio", xi)
         s(self, "participation", ln)
@@ -605,18 +682,64 @@ class EquipmentUnit:
 
     @property
     def n_dof(self) -> int:
-        return len(self.interface_dofs)
+        """d, the number of unit DOFs (``reference_dofs``; the interface DOFs without an attachment)."""
+        return len(self.reference_dofs)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
-        return np.broadcast_shapes(self.natural_frequency_hz.shape[:-1], self.damping_ratio.shape[:-1],
-                                   self.participation.shape[:-2], self.residual_mass.shape[:-2])
+        shapes = [self.natural_frequency_hz.shape[:-1], self.damping_ratio.shape[:-1],
+                  self.participation.shape[:-2], self.residual_mass.shape[:-2]]
+        if self.boundary_stiffness is not None:
+            shapes.append(self.boundary_stiffness.shape[:-2])
+        return np.broadcast_shapes(*shapes)
+
+    def apparent_mass_matrix(self, omega) -> np.ndarray:
+        """Apparent mass M~(omega) of Eq. (16) over the unit DOFs [kg, kg m, kg m^2], shape
+        (*b, n_freq, d, d) complex; with a ``boundary_stiffness`` K_bb, minus K_bb / omega^2."""
+        from .physics.impedance import apparent_mass
+
+        return apparent_mass(omega, self.natural_frequency_hz, self.damping_ratio, self.participation,
+                             self.residual_mass, self.boundary_stiffness)
 
     @property
     def rigid_mass(self) -> np.ndarray:
         """Static (rigid) mass matrix m_B + sum L_n^T L_n [kg], shape (..., d, d) (Eq. 16 at omega = 0)."""
         ln = self.participation
         return self.residual_mass + np.einsum("...ni,...nj->...ij", ln, ln)
+
+
+def check_unit(unit) -> None:
+    """Check that ``unit`` implements the unit protocol (:data:`UNIT_PROTOCOL`, see
+    :class:`EquipmentUnit`): the attributes exist and the attachment has shape
+    (len(interface_dofs), len(reference_dofs)).
+
+    Raises
+    ------
+    InputError
+        Naming the unit, the missing attribute or the wrong shape.
+    """
+    name = getattr(unit, "name", None)
+    missing = [a for a in UNIT_PROTOCOL if not hasattr(unit, a)]
+    if missing:
+        raise InputError(f"unit {name!r} ({type(unit).__name__}): lacks {missing}; expected a unit with "
+                         f"{list(UNIT_PROTOCOL)} (see impmob_uq.model.EquipmentUnit)")
+    k, d = len(tuple(unit.interface_dofs)), len(tuple(unit.reference_dofs))
+    t = unit.attachment
+    if t is None:
+        if tuple(unit.reference_dofs) != tuple(unit.interface_dofs):
+            raise InputError(f"unit {name!r}.reference_dofs: {tuple(unit.reference_dofs)!r}; expected the interface "
+                             f"DOFs {tuple(unit.interface_dofs)!r} for a unit without an attachment")
+    elif np.shape(t) != (k, d):
+        raise ShapeError(f"unit {name!r}.attachment: shape {np.shape(t)}; expected ({k}, {d}) = (interface DOFs, "
+                         "reference DOFs)")
+    if int(unit.n_modes) < 0:
+        raise InputError(f"unit {name!r}.n_modes: {unit.n_modes!r}; expected >= 0")
+    if int(unit.n_modes) > 0:
+        lacking = [a for a in ("natural_frequency_hz", "damping_ratio", "participation", "mode_labels")
+                   if not hasattr(unit, a)]
+        if lacking:
+            raise InputError(f"unit {name!r}: {unit.n_modes} modes but no {lacking}; a unit with modes gives "
+                             "them (for its modal-mass channels), else n_modes = 0")
 
 
 # --------------------------------------------------------------------------- excitation
@@ -773,7 +896,7 @@ class CoupledSystem:
     """
 
     carrier: Carrier
-    units: tuple[EquipmentUnit, ...]
+    units: tuple  # EquipmentUnit or any unit of the protocol (check_unit)
     excitation: Excitation
     use_residual: bool = True
     damped_residual: bool | None = None
@@ -787,6 +910,7 @@ class CoupledSystem:
             raise InputError(f"units: duplicate unit names {names}; expected unique names")
         used: dict[str, str] = {}
         for u in units:
+            check_unit(u)
             for d in u.interface_dofs:
                 self.carrier.dof_index(d)
                 if d in used:

@@ -16,6 +16,19 @@ Output channels (one column each of :attr:`CoupledResponse.psd`), addressed by
 * ``<unit>/free_accel/<dof>`` bare-carrier (uncoupled) acceleration at the unit's DOF
 * ``<dof>/accel`` acceleration of a carrier DOF that carries no unit
 
+A unit attached through a rigid-body transformation T (a unit on several feet,
+:attr:`~impmob_uq.model.EquipmentUnit.attachment`) has ``accel`` and ``force`` on each foot's
+carrier DOFs (e.g. ``BOX/accel/BOX.f1.z``, the force the foot transmits), and on its reference
+DOFs (:attr:`~impmob_uq.model.EquipmentUnit.reference_dofs`, e.g. ``BOX.z``, ``BOX.rx``):
+
+* ``<unit>/ref_accel/<ref dof>`` acceleration of the unit's reference point (its rigid base)
+* ``<unit>/ref_force/<ref dof>`` resultant force / moment of the feet forces about the
+  reference point, T^T F
+
+(``Channels.index(unit, "ref_accel", dof=<ref dof>)``); its ``modal`` channels use the reference
+motion. A unit without modes (``n_modes = 0``, e.g. a measured apparent mass) has no ``modal``
+channels.
+
 Accelerations on translation DOFs are converted from m/s^2 to g; on rotation DOFs they stay in
 rad/s^2 (there is no g of a rotation).
 """
@@ -30,8 +43,8 @@ import numpy as np
 import pandas as pd
 
 from .errors import InputError
-from .model import CoupledSystem, EquipmentUnit
-from .physics.coupling import transfer_functions
+from .model import CoupledSystem, EquipmentUnit, dof_kind_of_label
+from .physics.coupling import constrained_transfer_functions
 from .physics.impedance import apparent_mass, modal_transmissibility
 from .physics.mobility import (
     free_interface_acceleration,
@@ -90,8 +103,9 @@ class Channels:
 
     ``table`` columns: ``channel`` (the name, e.g. ``"MEPED/accel/MEPED.z"``), ``unit`` (unit
     name, ``""`` for a carrier DOF without a unit), ``quantity`` (``accel``, ``force``,
-    ``modal``, ``free_accel``), ``item`` (the DOF label, or the mode label of a ``modal``
-    channel), ``dof`` (the carrier DOF label, ``""`` for ``modal``), ``psd_unit``, ``rms_unit``.
+    ``modal``, ``free_accel``, ``ref_accel``, ``ref_force``), ``item`` (the DOF label, or the
+    mode label of a ``modal`` channel), ``dof`` (the carrier DOF label, the unit's reference
+    DOF label for ``ref_accel``/``ref_force``, ``""`` for ``modal``), ``psd_unit``, ``rms_unit``.
     """
 
     table: pd.DataFrame
@@ -116,9 +130,10 @@ class Channels:
         ----------
         unit : str or None
             Unit name; ``None`` or ``""`` for the acceleration of a carrier DOF without a unit.
-        quantity : {"accel", "force", "free_accel", "modal"}
+        quantity : {"accel", "force", "free_accel", "modal", "ref_accel", "ref_force"}
         dof : str
-            Carrier DOF label (``"MEPED.z"``), for every quantity but ``"modal"``.
+            Carrier DOF label (``"MEPED.z"``), for every quantity but ``"modal"``; the unit's
+            reference DOF label (``"BOX.rx"``) for ``"ref_accel"`` and ``"ref_force"``.
         mode : str
             Mode label (``"f1"``) of a ``"modal"`` channel.
 
@@ -179,6 +194,11 @@ class CoupledResponse:
         Interface acceleration [-] / force [N/(m/s^2)] per unit source (per base acceleration in
         m/s^2, or per N of external force), kept when ``keep_transfer=True`` (not for an
         excitation with an acoustic source: its load is a cross-spectrum, not a source column).
+    h_free : (*b, n_freq, n_dof, n_src) complex or None
+        Bare-carrier interface acceleration per unit source (``keep_transfer=True``).
+    h_reference : dict or None
+        Unit name -> (*b, n_freq, d, n_src) complex: the reference-point motion of each unit with
+        an attachment (``keep_transfer=True``).
     path_psd : dict or None
         With an acoustic source and ``keep_paths=True``: the PSD of each load path, ``"acoustic"``
         and ``"mechanical"`` (base and force sources), same shape as ``psd``; the paths are
@@ -192,6 +212,7 @@ class CoupledResponse:
     h_force: np.ndarray | None = None
     h_free: np.ndarray | None = None
     path_psd: dict | None = None
+    h_reference: dict | None = None
 
     def grms(self) -> np.ndarray:
         """rms of every channel [``rms_unit``], shape (*b, n_channels) (trapezoidal rule over the grid)."""
@@ -218,9 +239,25 @@ class CoupledResponse:
 
 
 def _modal_kind(system: CoupledSystem, unit: EquipmentUnit) -> str:
-    """Kind of a unit's modal-mass channels: rotation only for a unit on rotation DOFs only."""
-    kinds = {system.carrier.interface_dof_kinds[i] for i in system.unit_dof_indices(unit.name)}
+    """Kind of a unit's modal-mass channels: rotation only for a unit on rotation DOFs only (its
+    reference DOFs for an attached unit)."""
+    if unit.attachment is not None:
+        kinds = {dof_kind_of_label(d) for d in unit.reference_dofs}
+    else:
+        kinds = {system.carrier.interface_dof_kinds[i] for i in system.unit_dof_indices(unit.name)}
     return "rotation" if kinds == {"rotation"} else "translation"
+
+
+def _modal_units(units) -> list:
+    """The units with modes (the ones with modal-mass channels)."""
+    return [u for u in units if int(u.n_modes) > 0]
+
+
+def _fused_ok(units) -> bool:
+    """The fused kernel takes plain modal units only: EquipmentUnits with modes, no attachment and
+    no boundary stiffness (every other unit goes the numpy path, the same numbers)."""
+    return all(isinstance(u, EquipmentUnit) and type(u).apparent_mass_matrix is EquipmentUnit.apparent_mass_matrix
+               and u.attachment is None and u.boundary_stiffness is None and u.n_modes > 0 for u in units)
 
 
 def build_channels(system: CoupledSystem, include_free: bool = True, include_modal: bool = True) -> Channels:
@@ -230,8 +267,8 @@ def build_channels(system: CoupledSystem, include_free: bool = True, include_mod
     used = set()
 
     def row(name, unit, quantity, item, dof, dof_kind):
-        rows.append((name, unit, quantity, item, dof) + CHANNEL_UNITS["force" if quantity == "force" else "accel",
-                                                                      dof_kind])
+        rows.append((name, unit, quantity, item, dof)
+                    + CHANNEL_UNITS["force" if quantity in ("force", "ref_force") else "accel", dof_kind])
 
     for u in system.units:
         for d in u.interface_dofs:
@@ -239,7 +276,11 @@ def build_channels(system: CoupledSystem, include_free: bool = True, include_mod
             used.add(d)
         for d in u.interface_dofs:
             row(f"{u.name}/force/{d}", u.name, "force", d, d, kind[d])
-        if include_modal:
+        if u.attachment is not None:
+            for q in ("ref_accel", "ref_force"):
+                for d in u.reference_dofs:
+                    row(f"{u.name}/{q}/{d}", u.name, q, d, d, dof_kind_of_label(d))
+        if include_modal and int(u.n_modes) > 0:
             mk = _modal_kind(system, u)
             for m in u.mode_labels:
                 row(f"{u.name}/modal/{m}", u.name, "modal", m, "", mk)
@@ -255,24 +296,41 @@ def build_channels(system: CoupledSystem, include_free: bool = True, include_mod
 def _accel_divisors(system: CoupledSystem) -> tuple[np.ndarray, np.ndarray]:
     """PSD divisors SI -> output unit of the interface DOFs (p,) and of the unit modes (n_unit_modes,)."""
     dof = np.array([ACCEL_PSD_DIVISOR[k] for k in system.carrier.interface_dof_kinds])
-    modal = np.array([ACCEL_PSD_DIVISOR[_modal_kind(system, u)] for u in system.units for _ in range(u.n_modes)])
+    modal = np.array([ACCEL_PSD_DIVISOR[_modal_kind(system, u)] for u in _modal_units(system.units)
+                      for _ in range(u.n_modes)])
     return dof, modal
 
 
+def _ref_divisors(system: CoupledSystem) -> np.ndarray:
+    """PSD divisors of the reference-DOF accelerations of the attached units (n_ref,)."""
+    return np.array([ACCEL_PSD_DIVISOR[dof_kind_of_label(d)] for u in system.units if u.attachment is not None
+                     for d in u.reference_dofs])
+
+
 def _channel_columns(system, idx, include_modal, include_free) -> np.ndarray:
-    """Column of each channel (order of :func:`build_channels`) in [accel(p) | force(p) | modal | free(p)]."""
+    """Column of each channel (order of :func:`build_channels`) in
+    [accel(p) | force(p) | modal | free(p) | ref_accel(n_ref) | ref_force(n_ref)]."""
     p = system.carrier.n_dof
-    n_modal = sum(u.n_modes for u in system.units) if include_modal else 0
-    cols, off = [], 0
+    n_modal = sum(u.n_modes for u in _modal_units(system.units)) if include_modal else 0
+    n_free = p if include_free else 0
+    n_ref = sum(len(u.reference_dofs) for u in system.units if u.attachment is not None)
+    cols, off, roff = [], 0, 0
     used = set()
     for u, ix in zip(system.units, idx):
         cols += list(ix)
         cols += [p + i for i in ix]
-        if include_modal:
-            cols += list(range(2 * p + off, 2 * p + off + u.n_modes))
+        if u.attachment is not None:
+            d = len(u.reference_dofs)
+            base = 2 * p + n_modal + n_free
+            cols += list(range(base + roff, base + roff + d))
+            cols += list(range(base + n_ref + roff, base + n_ref + roff + d))
+            roff += d
+        nm = int(u.n_modes)
+        if include_modal and nm > 0:
+            cols += list(range(2 * p + off, 2 * p + off + nm))
+            off += nm
         if include_free:
             cols += [2 * p + n_modal + i for i in ix]
-        off += u.n_modes
         used.update(ix)
     cols += [i for i in range(p) if i not in used]
     return np.asarray(cols, dtype=np.int64)
@@ -334,8 +392,11 @@ def _source_columns(car, exc):
     return cols
 
 
-def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx):
-    """Reference numpy path: Eqs. (13), (18)-(22), (25)-(28) with batched arrays."""
+def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx, attachments=None):
+    """Reference numpy path: Eqs. (13), (18)-(22), (25)-(28) with batched arrays; the constrained
+    form for units with an attachment (:func:`~impmob_uq.physics.coupling.constrained_transfer_functions`).
+
+    Returns h_force, h_accel, a0 and the unit-DOF motion of each unit (list)."""
     h = modal_receptance(omega, car.natural_frequency_hz, car.damping, car.damping_model)
     acc = interface_accelerance(omega, h, car.mode_shapes, g_res, g_res_factor)
     cols = []
@@ -352,10 +413,11 @@ def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx):
     lead = np.broadcast_shapes(*[c.shape[:-2] for c in cols])
     a0 = np.stack([np.broadcast_to(c, lead + c.shape[-2:]) for c in cols], axis=-1)
     if blocks:
-        h_force, h_accel = transfer_functions(blocks, idx, acc, a0)
+        atts = [None] * len(blocks) if attachments is None else attachments
+        h_force, h_accel, h_unit = constrained_transfer_functions(blocks, idx, atts, acc, a0)
     else:
-        h_force, h_accel = np.zeros_like(a0), a0
-    return h_force, h_accel, a0
+        h_force, h_accel, h_unit = np.zeros_like(a0), a0, []
+    return h_force, h_accel, a0, h_unit
 
 
 def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None):
@@ -436,7 +498,8 @@ def solve(
     h_modal = None
     s_in = exc.input_psd(f)  # SI
     channels = build_channels(system, include_free, include_modal)
-    if use_compiled and HAVE_FUSED and system.units:
+    h_unit = None
+    if use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
         request = None
         if not keep_transfer and (exc.coherence is None or len(exc.sources) == 1):
             request = PsdRequest(s_in, *_psd_columns(system, idx, channels, include_modal, include_free))
@@ -445,11 +508,9 @@ def solve(
         if psd is not None:  # the kernel wrote the PSDs (Eqs. 29-30) into the channel columns
             return CoupledResponse(f_hz=f, psd=psd, channels=channels)
     else:
-        blocks = [
-            apparent_mass(omega, u.natural_frequency_hz, u.damping_ratio, u.participation, u.residual_mass)
-            for u in system.units
-        ]  # Eq. (16), assembled as in Eq. (17)
-        h_force, h_accel, a0 = _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx)
+        blocks = [np.asarray(u.apparent_mass_matrix(omega)) for u in system.units]  # Eq. (16), as in Eq. (17)
+        h_force, h_accel, a0, h_unit = _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx,
+                                                       [u.attachment for u in system.units])
 
     # response PSDs, Eqs. (29)-(30)
     rho = exc.coherence
@@ -457,21 +518,17 @@ def solve(
     div_dof, div_modal = _accel_divisors(system)  # g0^2 on translation DOFs, 1 on rotations
     acc_psd = response_psd(h_accel, s_in, rho) / div_dof  # (*b, F, p)
     blocks = [acc_psd, response_psd(h_force, s_in, rho)]
-    if include_modal and system.units:
+    if include_modal and _modal_units(system.units):
         if h_modal is None:
-            parts = []
-            for u, ix in zip(system.units, idx):
-                ln = u.participation  # (*b, n, d)
-                norm = np.sqrt(np.sum(ln**2, axis=-1))  # (*b, n)
-                unit_dir = ln / np.where(norm > 0, norm, 1.0)[..., None]  # massless mode: zero direction
-                proj = np.einsum("...nd,...fds->...fns", unit_dir, h_accel[..., ix, :])
-                t = modal_transmissibility(omega, u.natural_frequency_hz, u.damping_ratio)
-                parts.append(t[..., None] * proj)
-            lead_m = np.broadcast_shapes(*[x.shape[:-2] for x in parts])
-            h_modal = np.concatenate([np.broadcast_to(x, lead_m + x.shape[-2:]) for x in parts], axis=-2)
+            h_modal = _modal_transfer(omega, system.units, h_unit)
         blocks.append(response_psd(h_modal, s_in, rho) / div_modal)
     if include_free:
         blocks.append(response_psd(a0, s_in, rho) / div_dof)
+    h_ref = None
+    if any(u.attachment is not None for u in system.units):
+        h_ref = {u.name: hu for u, hu in zip(system.units, h_unit) if u.attachment is not None}
+        ref_a, ref_f = _reference_transfer(system.units, idx, h_unit, h_force)
+        blocks += [response_psd(ref_a, s_in, rho) / _ref_divisors(system), response_psd(ref_f, s_in, rho)]
     lead = np.broadcast_shapes(*[x.shape[:-2] for x in blocks])
     stacked = np.concatenate([np.broadcast_to(x, lead + x.shape[-2:]) for x in blocks], axis=-1)
     # C order (sample, frequency, channel): reductions then never mix samples
@@ -484,7 +541,39 @@ def solve(
         h_accel=h_accel if keep_transfer else None,
         h_force=h_force if keep_transfer else None,
         h_free=a0 if keep_transfer else None,
+        h_reference=h_ref if keep_transfer else None,
     )
+
+
+def _modal_transfer(omega, units, h_unit):
+    """Absolute acceleration of each unit modal mass along its participation direction per
+    source, ``T_n (L_n . u) / |L_n|`` (Eq. 2 on the coupled unit-DOF motion u), stacked over the
+    units with modes: (*b, n_freq, n_unit_modes, n_src)."""
+    parts = []
+    for u, hu in zip(units, h_unit):
+        if int(u.n_modes) == 0:
+            continue
+        ln = np.asarray(u.participation)  # (*b, n, d)
+        norm = np.sqrt(np.sum(ln**2, axis=-1))  # (*b, n)
+        unit_dir = ln / np.where(norm > 0, norm, 1.0)[..., None]  # massless mode: zero direction
+        proj = np.einsum("...nd,...fds->...fns", unit_dir, hu)
+        t = modal_transmissibility(omega, u.natural_frequency_hz, u.damping_ratio)
+        parts.append(t[..., None] * proj)
+    lead_m = np.broadcast_shapes(*[x.shape[:-2] for x in parts])
+    return np.concatenate([np.broadcast_to(x, lead_m + x.shape[-2:]) for x in parts], axis=-2)
+
+
+def _reference_transfer(units, idx, h_unit, h_force):
+    """Reference-point acceleration q and resultant T^T F of the attached units, stacked:
+    two (*b, n_freq, n_ref, n_src) arrays."""
+    acc, frc = [], []
+    for u, ix, hu in zip(units, idx, h_unit):
+        if u.attachment is None:
+            continue
+        acc.append(hu)
+        frc.append(np.einsum("kd,...fks->...fds", np.asarray(u.attachment, dtype=float), h_force[..., ix, :]))
+    lead = np.broadcast_shapes(*[x.shape[:-2] for x in acc + frc])
+    return tuple(np.concatenate([np.broadcast_to(x, lead + x.shape[-2:]) for x in xs], axis=-2) for xs in (acc, frc))
 
 
 # --------------------------------------------------------------------------- acoustic source
@@ -608,13 +697,31 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
     gres = None if g_res is None else flat(g_res, (p, p))
     grf = None if g_res_factor is None else flat(np.asarray(g_res_factor), (F,))
     c_s = None if dense is None else flat(c, ())
-    units = [(u, flat(u.natural_frequency_hz, (u.n_modes,)), flat(u.damping_ratio, (u.n_modes,)),
-              flat(u.participation, (u.n_modes, u.n_dof)), flat(u.residual_mass, (u.n_dof, u.n_dof)))
-             for u in system.units]
+    def block_of(u):
+        """Apparent mass of unit u for a slice of the flattened samples: (B or 1, F, d, d)."""
+        d = len(u.reference_dofs)
+        if isinstance(u, EquipmentUnit) and type(u).apparent_mass_matrix is EquipmentUnit.apparent_mass_matrix:
+            arrs = [flat(u.natural_frequency_hz, (u.n_modes,)), flat(u.damping_ratio, (u.n_modes,)),
+                    flat(u.participation, (u.n_modes, d)), flat(u.residual_mass, (d, d)),
+                    None if u.boundary_stiffness is None else flat(u.boundary_stiffness, (d, d))]
+            return lambda sl: apparent_mass(omega, *[None if a is None else a[sl] for a in arrs])
+        full = np.asarray(u.apparent_mass_matrix(omega))
+        if full.ndim == 3:  # unbatched
+            return lambda sl: full[None]
+        full = flat(full, (F, d, d))
+        return lambda sl: full[sl]
+
+    unit_blocks = [block_of(u) for u in system.units]
+    atts = [u.attachment for u in system.units]
+    modal_units = [(k, u, flat(u.natural_frequency_hz, (u.n_modes,)), flat(u.damping_ratio, (u.n_modes,)),
+                    flat(u.participation, (u.n_modes, len(u.reference_dofs))))
+                   for k, u in enumerate(system.units) if int(u.n_modes) > 0]
     real_csd = table.even  # the diffuse J is real; a plane wave's is complex Hermitian
     div_dof, div_modal = _accel_divisors(system)
-    n_modal = sum(u.n_modes for u in system.units) if include_modal else 0
-    n_out = 2 * p + n_modal + (p if include_free else 0)
+    n_modal = sum(u.n_modes for _, u, *_ in modal_units) if include_modal else 0
+    n_ref = sum(len(u.reference_dofs) for u in system.units if u.attachment is not None)
+    n_out = 2 * p + n_modal + (p if include_free else 0) + 2 * n_ref
+    div_ref = _ref_divisors(system) if n_ref else None
     out = np.empty((S, F, n_out))
     per_sample = 16 * F * p * max(n, p) + (0 if dense is None else 8 * F * n * n)
     block = max(1, int(ACOUSTIC_BLOCK_BYTES // per_sample))
@@ -642,23 +749,30 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
             y = (a0.real @ cs) + 1j * (a0.imag @ cs) if real_csd else a0 @ cs
             s_a0 = np.einsum("bfin,bfjn->bfij", y, a0.conj(), optimize=True)  # (B, F, p, p) free accel CSD
         if system.units:
-            blocks = [apparent_mass(omega, ufn[sl], uxi[sl], ul[sl], umb[sl]) for u, ufn, uxi, ul, umb in units]
-            t_force, t_accel = transfer_functions(blocks, idx, acc, np.broadcast_to(eye, acc.shape))
+            blocks = [blk(sl) for blk in unit_blocks]
+            t_force, t_accel, t_unit = constrained_transfer_functions(blocks, idx, atts, acc,
+                                                                      np.broadcast_to(eye, acc.shape))
         else:
             t_force = np.zeros_like(acc)
             t_accel = np.broadcast_to(eye, acc.shape)
+            t_unit = []
         parts = [_hsh(t_accel, s_a0) / div_dof, _hsh(t_force, s_a0)]
-        if include_modal and system.units:
+        if include_modal and modal_units:
             hm = []
-            for (u, ufn, uxi, ul, _umb), ix in zip(units, idx):
+            for k, u, ufn, uxi, ul in modal_units:
                 norm = np.sqrt(np.sum(ul[sl] ** 2, axis=-1))
                 unit_dir = ul[sl] / np.where(norm > 0, norm, 1.0)[..., None]
-                proj = np.einsum("...nd,...fds->...fns", unit_dir, t_accel[..., ix, :])
+                proj = np.einsum("...nd,...fds->...fns", unit_dir, t_unit[k])
                 hm.append(modal_transmissibility(omega, ufn[sl], uxi[sl])[..., None] * proj)
-            parts.append(_hsh(np.concatenate(hm, axis=-2), s_a0) / div_modal)
+            lead_m = np.broadcast_shapes(*[x.shape[:-2] for x in hm])
+            parts.append(_hsh(np.concatenate([np.broadcast_to(x, lead_m + x.shape[-2:]) for x in hm], axis=-2),
+                              s_a0) / div_modal)
         if include_free:
             parts.append(np.einsum("...fii->...fi", s_a0).real / div_dof)
-        out[sl] = np.concatenate(parts, axis=-1)
+        if n_ref:
+            ref_a, ref_f = _reference_transfer(system.units, idx, t_unit, t_force)
+            parts += [_hsh(ref_a, s_a0) / div_ref, _hsh(ref_f, s_a0)]
+        out[sl] = np.concatenate([np.broadcast_to(x, (nb,) + x.shape[-2:]) for x in parts], axis=-1)
     out *= flat(scale, ())[:, None, None]
     cols = _channel_columns(system, idx, include_modal and bool(system.units), include_free)
     psd = np.ascontiguousarray(out[..., cols])

@@ -132,3 +132,117 @@ def direct_interface_acceleration(K, M, C, r, dofs, units, f_hz):
         z = np.linalg.solve(Kt - w**2 * Mt + 1j * w * Ct, -Mt @ R)
         out.append((R - w**2 * z)[dofs])
     return np.array(out)
+
+
+# --------------------------------------------------------------------------- units on feet
+class AssembledUnit:
+    """A unit for :func:`direct_solve_units`, in Craig-Bampton form on its own DOFs q (d):
+    mass [[m_B + L^T L, L^T], [L, I]] on (q, eta), stiffness diag(omega_n^2) on eta (and K_bb on q),
+    damping diag(2 xi_n omega_n) on eta. ``b``: the carrier DOF indices of its k interface DOFs;
+    ``T`` (k, d): carrier interface motion = T q (None: T = I, q are the carrier DOFs)."""
+
+    def __init__(self, b, L, mb, fn_hz, xi, T=None, kbb=None):
+        self.b = list(b)
+        self.L = np.atleast_2d(np.asarray(L, dtype=float))
+        self.mb = np.atleast_2d(np.asarray(mb, dtype=float))
+        self.fn = np.atleast_1d(np.asarray(fn_hz, dtype=float))
+        self.xi = np.broadcast_to(np.asarray(xi, dtype=float), self.fn.shape)
+        self.T = None if T is None else np.asarray(T, dtype=float)
+        self.kbb = None if kbb is None else np.asarray(kbb, dtype=float)
+        self.d = self.mb.shape[0]
+
+
+def direct_solve_units(K, M, C, r, units, f_hz):
+    """Direct solve of a carrier (K, M, C, rigid base vector r) with ``units`` (AssembledUnit)
+    attached, under a unit base acceleration along r, in relative coordinates.
+
+    A unit with T is tied to the carrier by elimination: its feet DOFs are not independent, the
+    full displacement vector is ``Tr @ y`` with y = [free carrier DOFs, q of the attached units,
+    modal DOFs of all units]. Nothing of the impedance/mobility code is used.
+
+    Returns a dict: ``accel`` (F, n_carrier) absolute carrier accelerations; ``force`` (F,
+    n_carrier) forces of the carrier on the units at their interface DOFs (zeros elsewhere), from
+    the carrier's own equation of motion; per unit ``ref_accel[k]`` (F, d) absolute acceleration of
+    its DOFs q, ``ref_force[k]`` (F, d) = T^T F, ``modal[k]`` (F, n_k) modal-mass absolute
+    acceleration along L_n / |L_n|.
+    """
+    nc = K.shape[0]
+    feet = sorted(i for u in units if u.T is not None for i in u.b)
+    free = [i for i in range(nc) if i not in feet]
+    nq = sum(u.d for u in units if u.T is not None)
+    ne = sum(len(u.fn) for u in units)
+    nfull = nc + nq + ne  # [carrier, q of attached units, eta]
+    nind = len(free) + nq + ne
+    Tr = np.zeros((nfull, nind))
+    Tr[free, np.arange(len(free))] = 1.0
+    Tr[nc:, len(free):] = np.eye(nq + ne)
+    Mt = np.zeros((nfull, nfull))
+    Kt = np.zeros((nfull, nfull), complex)
+    Ct = np.zeros((nfull, nfull))
+    Mt[:nc, :nc], Kt[:nc, :nc], Ct[:nc, :nc] = M, K, C
+    R = np.zeros(nfull)
+    R[:nc] = r
+    q0, e0 = nc, nc + nq
+    where = []
+    for u in units:
+        if u.T is None:
+            qd = list(u.b)
+        else:
+            qd = list(range(q0, q0 + u.d))
+            q0 += u.d
+            Tr[np.ix_(u.b, [len(free) + j - nc for j in qd])] = u.T
+            # the base moves the reference point rigidly: its q for a unit base motion, from the feet
+            R[qd] = np.linalg.lstsq(u.T, r[u.b], rcond=None)[0]
+        es = list(range(e0, e0 + len(u.fn)))
+        e0 += len(u.fn)
+        where.append((qd, es))
+        Mt[np.ix_(qd, qd)] += u.mb + u.L.T @ u.L
+        Mt[np.ix_(qd, es)] += u.L.T
+        Mt[np.ix_(es, qd)] += u.L
+        Mt[np.ix_(es, es)] += np.eye(len(u.fn))
+        w = 2 * np.pi * u.fn
+        Kt[np.ix_(es, es)] += np.diag(w**2)
+        Ct[np.ix_(es, es)] += np.diag(2 * u.xi * w)
+        if u.kbb is not None:
+            Kt[np.ix_(qd, qd)] += u.kbb
+    assert np.allclose(Tr @ np.linalg.lstsq(Tr, R, rcond=None)[0], R), "base motion violates the constraints"
+    Rind = np.linalg.lstsq(Tr, R, rcond=None)[0]
+    out = {"accel": [], "force": [], "ref_accel": [[] for _ in units], "ref_force": [[] for _ in units],
+           "modal": [[] for _ in units]}
+    for f in f_hz:
+        w = 2 * np.pi * f
+        D = Kt - w**2 * Mt + 1j * w * Ct
+        y = np.linalg.solve(Tr.T @ D @ Tr, -Tr.T @ Mt @ Tr @ Rind)
+        z = Tr @ y
+        a = R - w**2 * z  # absolute accelerations of every DOF
+        zc = z[:nc]
+        # carrier equation: M_c a_c + (K + j w C) z_c = -(forces of the carrier on the units)
+        fc = -(M @ a[:nc] + (K + 1j * w * C) @ zc)
+        out["accel"].append(a[:nc])
+        out["force"].append(fc)
+        for k, (u, (qd, es)) in enumerate(zip(units, where)):
+            out["ref_accel"][k].append(a[qd])
+            Tt = np.eye(u.d) if u.T is None else u.T
+            out["ref_force"][k].append(Tt.T @ fc[u.b])
+            nrm = np.linalg.norm(u.L, axis=1)
+            out["modal"][k].append((u.L @ a[qd] - w**2 * z[es]) / nrm)
+    return {k: (np.array(v) if k in ("accel", "force") else [np.array(x) for x in v]) for k, v in out.items()}
+
+
+def modal_carrier(K, M, dofs, r, labels, zeta=0.02, directions=("z",), rigid=None):
+    """Carrier modal data (full modal base) of the FE model (K, M) at the DOF indices ``dofs``:
+    mass-normalized shapes, participation factors for the base vectors ``r`` (n, n_dir), static
+    compliance at the DOFs (K^-1 from the complete spectral sum, so that the residual of the full
+    base is zero to rounding, see tests/test_solver.py), modal damping ``zeta``. Returns (carrier, (phi, wn, C)) with C the
+    carrier's modal damping matrix M phi diag(2 zeta wn) phi^T M."""
+    lam, phi = sla.eigh(K, M)
+    wn = np.sqrt(lam)
+    r = np.asarray(r, dtype=float).reshape(K.shape[0], -1)
+    L = phi.T @ M @ r
+    G = ((phi / wn**2) @ phi.T)[np.ix_(dofs, dofs)]  # K^-1 by its spectral sum: G_res = 0 to rounding
+    car = Carrier(natural_frequency_hz=wn / (2 * np.pi), damping=np.full(len(wn), zeta), mode_shapes=phi[dofs, :].T,
+                  participation=L, rigid_shapes=r[dofs].T, mass_kg=float(max(r[:, j] @ M @ r[:, j]
+                                                                             for j in range(r.shape[1]))),
+                  static_compliance=G, dof_labels=list(labels), direction_labels=list(directions))
+    C = M @ phi @ np.diag(2 * zeta * wn) @ phi.T @ M
+    return car, (phi, wn, C)
