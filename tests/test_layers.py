@@ -22,7 +22,7 @@ LAYERS = [  # (module prefix, layer); the longest matching prefix wins
     ("impmob_uq.fe", 2), ("impmob_uq.levels.spec", 2), ("impmob_uq.io.carrier_file", 2),
     ("impmob_uq.io.publish", 2), ("impmob_uq.paper_data", 2), ("impmob_uq.examples", 2),
     ("impmob_uq.equipment", 2), ("impmob_uq.io.nastran", 2), ("impmob_uq.io.equipment_files", 2),
-    ("impmob_uq.io.frf_files", 2), ("impmob_uq.io.carrier_cache", 2),
+    ("impmob_uq.io.frf_files", 2), ("impmob_uq.io.equipment_files_cb", 2), ("impmob_uq.io.carrier_cache", 2),
     ("impmob_uq.uq", 3), ("impmob_uq.stats", 3), ("impmob_uq.levels", 3), ("impmob_uq.runner", 3),
     ("impmob_uq.study", 4),
     ("impmob_uq.io.results", 5), ("impmob_uq.study.report", 5), ("impmob_uq.study.plots", 5),
