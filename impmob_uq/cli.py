@@ -2,7 +2,8 @@
 
 ``run`` is ``load_study -> run_study -> write_results`` and a printed summary, for every study
 kind; ``validate`` is ``load_study`` and the study's own description. Subcommands: ``run``,
-``validate``, ``nominal``, ``report``, ``list``. User errors print one clear ``error:`` message
+``validate``, ``nominal``, ``report``, ``carrier build``, ``list``. User errors print one clear
+``error:`` message
 (no traceback) and exit with status 2.
 """
 
@@ -148,6 +149,20 @@ def cmd_list(args) -> int:
     return 0
 
 
+def cmd_carrier_build(args) -> int:
+    """``carrier build``: build (or find in the cache) the FE carrier of a study and print its checks."""
+    from .study.config_fe_carrier import build_study_carrier
+
+    carrier, info = build_study_carrier(resolve_study(args.study), out=args.out, rebuild=args.rebuild)
+    print(("carrier from the cache: " if info["hit"] else "carrier built: ") + str(info["cache_path"]))
+    for line in info["report_lines"]:
+        print(f"  {line}")
+    print(f"{carrier.n_modes} modes, DOFs {list(carrier.dof_labels)}, base directions {list(carrier.direction_labels)}")
+    if info["written"] is not None:
+        print(f"carrier file written to {info['written']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="impmob-uq", description=(
         "Coupled random-vibration environment of spacecraft equipment (impedance/mobility) with "
@@ -183,6 +198,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="rebuild the plots and report of a finished results folder")
     p.add_argument("results", help="results folder, e.g. results/metop_panel_uq")
     p.set_defaults(func=cmd_report)
+
+    c = sub.add_parser("carrier", help="the carrier of a study from the analyst's FE model")
+    csub = c.add_subparsers(dest="carrier_command", required=True)
+    cb = csub.add_parser("build", help="build (or find in the cache) the FE carrier and print its checks")
+    cb.add_argument("study", help="study file whose [carrier] is an FE kind (e.g. kind = 'calculix')")
+    cb.add_argument("--out", default=None, metavar="FILE", help="also write the carrier file here")
+    cb.add_argument("--rebuild", action="store_true", help="run the FE model even when the cache holds it")
+    cb.set_defaults(func=cmd_carrier_build)
 
     ls = sub.add_parser("list", help="list the shipped studies")
     ls.set_defaults(func=cmd_list)

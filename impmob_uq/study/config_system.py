@@ -656,11 +656,11 @@ def _carrier_rows(ct: Table, kind: str, carrier, meta: dict) -> list[Provenance]
             f"plate {meta['length_x_m']:g} x {meta['length_y_m']:g} m, {meta['mass_kg']:g} kg, "
             f"f1 {meta['first_frequency_hz']:.4g} Hz")
     else:
-        summary = str(ct.raw("file" if kind == "file" else "modes_file", ""))
+        summary = str(ct.raw({"file": "file", "table": "modes_file"}.get(kind, "deck"), ""))
     if carrier is not None:
         summary += f" ({carrier.n_modes} modes to {float(carrier.natural_frequency_hz.max()):.0f} Hz)"
     rows = source_rows(ct, "carrier", summary)
-    files = {"file": ("file",), "table": ("modes_file", "compliance_file"), "plate": ()}[kind]
+    files = {"file": ("file",), "table": ("modes_file", "compliance_file"), "plate": ()}.get(kind, ("deck",))
     for key in files:
         text = ct.raw(key)
         if isinstance(text, str) and _resolved(ct, text).is_file():
