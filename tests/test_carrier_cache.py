@@ -207,3 +207,53 @@ def test_cli_carrier_build_prints_the_checks(tmp_path, capsys):
     plate = _study(tmp_path, STUDY.replace('kind = "calculix"', 'kind = "plate"'))
     assert main(["carrier", "build", str(plate)]) == 2
     assert "needs an FE carrier" in capsys.readouterr().err
+
+
+def _strip_bdf(path: Path) -> Path:
+    """A steel strip 1 m x 0.1 m x 10 mm of 20 x 2 CQUAD4, clamped at x = 0 (SPC1 123456)."""
+    nx, ny = 20, 2
+    lines = ["SOL 103", "CEND", "SPC = 1", "BEGIN BULK", "MAT1,1,2.1+11,,0.3,7800.", "PSHELL,1,1,0.01,1,,1"]
+    gid = {}
+    for j in range(ny + 1):
+        for i in range(nx + 1):
+            g = 1 + i + (nx + 1) * j
+            gid[i, j] = g
+            lines.append(f"GRID,{g},,{i / nx:.6f},{0.1 * j / ny:.6f},0.")
+    e = 1
+    for j in range(ny):
+        for i in range(nx):
+            lines.append(f"CQUAD4,{e},1,{gid[i, j]},{gid[i + 1, j]},{gid[i + 1, j + 1]},{gid[i, j + 1]}")
+            e += 1
+    lines += ["SPC1,1,123456," + ",".join(str(gid[0, j]) for j in range(ny + 1)), "ENDDATA"]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.calculix
+@needs_ccx
+def test_study_with_a_nastran_bdf_carrier(tmp_path):
+    pytest.importorskip("pyNastran")
+    from impmob_uq.study.config import load_study
+
+    _strip_bdf(tmp_path / "strip.bdf")
+    text = (STUDY.replace('kind = "calculix"', 'kind = "nastran_bdf"\nunits = "m-N-s"')
+            .replace('deck = "cantilever.inp"', 'deck = "strip.bdf"')
+            .replace("position_m = [1.0, 0.0, 0.0]", "node = 21"))
+    path = tmp_path / "strip.toml"
+    path.write_text(text)
+    s = load_study(path)
+    car = s.system.carrier
+    assert s.carrier.kind == "nastran_bdf" and s.carrier.source == (tmp_path / "strip.bdf").resolve()
+    assert car.dof_labels == ("BOX.z",)
+    # the GRID ids are the node ids; the mass is rho x volume (EMAS of the converted S4 shells)
+    assert s.carrier.metadata["report"]["interface_nodes"] == {"BOX": 21}
+    assert s.carrier.metadata["report"]["mass_kg"] == pytest.approx(7800 * 1.0 * 0.1 * 0.01, rel=1e-6)
+    # first bending mode of the clamped strip against Euler-Bernoulli with E (b/L = 0.1: the plate
+    # stiffening 1/(1 - nu^2) acts only near the root; within 3 %)
+    ei = 2.1e11 * 0.1 * 0.01**3 / 12
+    f1 = 1.875104069**2 / (2 * np.pi) * np.sqrt(ei / (7800 * 0.1 * 0.01))
+    assert car.natural_frequency_hz[0] == pytest.approx(f1, rel=0.03)
+    assert s.carrier.metadata["conversion"]["units"] == "m-N-s"
+    # S4 runs as C3D8I: participation from the steady-state step; the first mode's effective mass
+    # is the Euler-Bernoulli 0.6131 of the mass within 1 % (CalculiX's *FREQUENCY table: 9x it)
+    assert car.participation[0, 0] ** 2 == pytest.approx(0.6131 * 7.8, rel=0.01)

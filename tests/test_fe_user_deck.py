@@ -242,3 +242,27 @@ def test_panel_deck_gives_the_validated_panel_carrier(tmp_path):
     assert rep.mass_kg == pytest.approx(panel.mass_kg, rel=1e-6)  # EMAS of the S8R elements
     assert rep.kept_fraction["z"] == pytest.approx(np.sum(c0.participation[:, 0] ** 2) / panel.mass_kg, rel=1e-6)
     assert not [n for n in rep.notes if "SPRING1" in n]  # the deck has its connection springs already
+
+
+@pytest.mark.calculix
+@needs_ccx
+def test_b31_participation_from_the_steady_state_step(tmp_path):
+    """CalculiX's *FREQUENCY participation factors are wrong on B31 (C3D8I) beams (8.7x the mass);
+    the bridge takes them from a modal steady-state step with unit gravity instead."""
+    mesh = (DATA / "cantilever_mesh.inp").read_text().split("*ELEMENT")[0]
+    mesh += "*ELEMENT, TYPE=B31, ELSET=EBEAM\n" + "".join(f"{e + 1}, {e + 1}, {e + 2}\n" for e in range(64))
+    mesh += "*NSET, NSET=NROOT\n1\n"
+    (tmp_path / "cantilever_mesh.inp").write_text(mesh)
+    shutil.copy(BEAM, tmp_path / "cantilever.inp")
+    car, rep = build_deck_carrier(tmp_path / "cantilever.inp", [InterfacePoint("TIP", node=65)], 500.0,
+                                  directions=("z",), damping=0.01)
+    lz = car.participation[:, 0]
+    k = np.abs(lz) > 1e-3
+    # Euler-Bernoulli effective-mass fractions 0.6131, 0.1883, 0.0647 within 0.5 % (measured
+    # 0.61314, 0.18814, 0.06498) and frequencies within 0.5 %
+    np.testing.assert_allclose(lz[k] ** 2 / MASS, MEFF_FRACTION[:3], rtol=5e-3)
+    np.testing.assert_allclose(car.natural_frequency_hz[k], _cantilever_hz(EI_Z, 3), rtol=5e-3)
+    assert any("steady-state" in n for n in rep.notes)
+    with pytest.raises(InputError, match="rotational base directions"):
+        build_deck_carrier(tmp_path / "cantilever.inp", [InterfacePoint("TIP", node=65)], 500.0,
+                           directions=("z", "ry"), damping=0.01)

@@ -29,8 +29,15 @@ shapes are mass-normalized (CalculiX's effective mass ``L^2 / (phi^T M phi)`` eq
 per base direction, the effective masses of the kept modes are at most the carrier's mass (the
 rest, reported as the residual fraction, is in the truncated modes and on the held DOFs); the
 base moves the carrier in every direction asked (else "zero mass in a base direction"); G is
-symmetric and positive definite. B31 beams are refused: CalculiX 2.20's participation factors
-on them are wrong (8.7x the mass of a cantilever, measured).
+symmetric and positive definite.
+
+CalculiX 2.20's ``*FREQUENCY`` participation factors are wrong on elements it runs as C3D8I
+(S4 shells, B31 beams, C3D8I solids: 8.7x the mass of a B31 cantilever, 3x the participation of
+an S4 strip, measured). For such decks the translational participation factors come from one
+modal ``*STEADY STATE DYNAMICS`` step per direction with a unit gravity load at 1 mHz:
+``L_n = q_n (omega_n^2 (1 + j eta) - omega^2)`` from CalculiX's modal factors ``q_n`` (within
+0.3 % of Euler-Bernoulli on the B31 cantilever and the S4 strip); rotational base directions
+are refused there.
 
 What CalculiX outputs at a node: translations only. Shells and beams are expanded to solids
 internally and neither the ``.dat`` nor the ``.frd`` holds nodal rotations (checked on B31/B32
@@ -607,7 +614,38 @@ def _id_lines(ids) -> list[str]:
     return [", ".join(str(n) for n in ids[i:i + 12]) + "," for i in range(0, len(ids), 12)]
 
 
-def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: int, gravity_dirs) -> str:
+def _incompatible(model: DeckModel) -> list[str]:
+    """Element types CalculiX 2.20 expands to (or runs as) C3D8I: its *FREQUENCY participation factors
+    on them are wrong (the incompatible modes enter r^T M phi: 8.7x the mass of a B31 cantilever,
+    3x the participation of an S4 strip, measured), so they come from a steady-state step."""
+    return sorted(t for t in model.element_types if t in ("S4", "B31", "C3D8I", "M3D4"))
+
+
+#: excitation frequency of the steady-state steps that give the participation factors [Hz]
+SSD_FREQUENCY_HZ = 1e-3
+
+
+def _ssd_factors(dat_text: str) -> list[np.ndarray]:
+    """Rows (mode, f, Re q, Im q) of every ``PARTICIPATION FACTORS FOR FREQUENCY`` table."""
+    lines = dat_text.splitlines()
+    out = []
+    for i, ln in enumerate(lines):
+        if re.search(r"P A R T I C I P A T I O N\s+F A C T O R S\s+F O R\s+F R E Q U E N C Y", ln):
+            rows, j = [], i + 1
+            while j < len(lines) and not re.match(r"^\s*\d+\s+[-+]?\d", lines[j]):
+                j += 1
+            while j < len(lines):
+                parts = lines[j].split()
+                if len(parts) != 4 or not parts[0].isdigit():
+                    break
+                rows.append([float(v.replace("D", "E")) for v in parts])
+                j += 1
+            out.append(np.array(rows).reshape(-1, 4))
+    return out
+
+
+def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: int, gravity_dirs,
+              ssd_dirs=()) -> str:
     """The user's model, then the bridge's sets and steps: modes, one unit load per interface DOF
     (the first also prints the elements' mass EMAS), one unit gravity load per direction."""
     nif = sorted({n for _, n, _ in rows})
@@ -621,6 +659,16 @@ def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: 
         lines += [f"*ELSET, ELSET={_PREFIX}EMASS"] + _id_lines(solid)
     lines += ["*STEP", "*FREQUENCY, STORAGE=YES", f"{int(nev)}, 0., {float(max_frequency_hz):.9g}",
               f"*NODE PRINT, NSET={_PREFIX}NIF", "U", "*END STEP"]
+    for d in ssd_dirs:  # modal load phi^T M r of a unit gravity along d (GRAV skips MASS elements here)
+        e = [0.0, 0.0, 0.0]
+        e[_AXIS[d]] = 1.0
+        f0 = SSD_FREQUENCY_HZ
+        lines += ["*STEP", "*STEADY STATE DYNAMICS", f"{f0:g}, {2 * f0:g}, 2, 1.", "*DLOAD",
+                  f"{_PREFIX}EBODY, GRAV, 1., {e[0]:g}, {e[1]:g}, {e[2]:g}"]
+        if model.point_masses:
+            lines.append("*CLOAD")
+            lines += [f"{node}, {_AXIS[d] + 1}, {m:.12g}" for node, m in model.point_masses]
+        lines.append("*END STEP")
     for k, (label, node, comp) in enumerate(rows):
         lines += ["*STEP", "*STATIC", f"** unit load on {label}", "*CLOAD, OP=NEW", f"{node}, {comp + 1}, 1.",
                   f"*NODE PRINT, NSET={_PREFIX}NIF", "U"]
@@ -787,11 +835,18 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
                              + ("no *DAMPING, STRUCTURAL" if not eta else f"several structural loss factors {eta}")
                              + "; expected a modal damping value (and damping_model)")
     damping_model = damping_model or "viscous"
-    b31 = [t for t in model.element_types if t == "B31"]
-    if b31:
-        raise InputError(f"deck {model.path.name!r}: B31 elements; CalculiX 2.20 expands them to C3D8I and its "
-                         "participation factors and effective masses on them are wrong (8.7x the mass on a "
-                         "cantilever, measured); expected B32, B32R or B31R beams")
+    ssd = _incompatible(model)
+    if ssd and any(d not in _TRANSLATIONS for d in dirs):
+        raise InputError(f"directions: {list(dirs)}: rotational base directions need CalculiX's participation factors, "
+                         f"which are wrong on the deck's {ssd} elements (expanded to C3D8I); expected translational "
+                         "directions only, or S8R/S4R shells and B32/B32R/B31R beams")
+    eta_ssd = 0.0
+    if ssd and model.structural_damping:
+        etas = sorted(set(model.structural_damping))
+        if len(etas) > 1:
+            raise InputError(f"deck {model.path.name!r}: {ssd} elements with several structural loss factors {etas}; "
+                             "expected one (the participation factors come from a modal steady-state step)")
+        eta_ssd = etas[0]
     rows = _dof_rows(resolved)
     labels = [r[0] for r in rows]
     gdirs = [d for d in dirs if d in _TRANSLATIONS]
@@ -804,7 +859,7 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
     cpu = wall = 0.0
     while True:
         keep = None if workdir is None else Path(workdir)
-        run = run_ccx(_run_deck(model, rows, conn, fmax, nev, gdirs), jobname="carrier", timeout_s=timeout_s,
+        run = run_ccx(_run_deck(model, rows, conn, fmax, nev, gdirs, gdirs if ssd else ()), jobname="carrier", timeout_s=timeout_s,
                       executable=executable, keep_dir=keep)
         cpu += run.cpu_s
         wall += run.wall_s
@@ -831,6 +886,24 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
         raise FEError(f"deck {model.path.name!r}: the mode shapes are not mass-normalized (max |L^2 - m_eff| / m_eff "
                       f"= {norm_err:.3g})")
     mass, cg, s_ref = _rigid_body_mass(model, _read_emas(run.dat), ref)
+    if ssd:
+        # L_n = q_n (omega_n^2 (1 + j eta) - omega^2) from the modal factors q_n of a unit gravity load
+        tabs = _ssd_factors(run.dat)
+        if len(tabs) != 2 * len(gdirs) or any(tb.shape[0] < n for tb in tabs):
+            raise FEError(f"deck {model.path.name!r}: {len(tabs)} steady-state participation tables; expected "
+                          f"{2 * len(gdirs)} with {n} modes each")
+        part0 = part0.copy()
+        w = 2 * np.pi * SSD_FREQUENCY_HZ
+        for k, d in enumerate(gdirs):
+            tb = tabs[2 * k][:n]
+            wn2 = (2 * np.pi * f) ** 2
+            lc = (tb[:, 2] + 1j * tb[:, 3]) * (wn2 * (1 + 1j * eta_ssd) - w**2)
+            if np.max(np.abs(lc.imag)) > 1e-3 * max(np.max(np.abs(lc.real)), 1e-300):
+                raise FEError(f"deck {model.path.name!r}: the steady-state participation factors along {d} are not "
+                              "real (non-uniform damping?)")
+            part0[:, _AXIS[d]] = lc.real
+        notes.append(f"participation factors from a modal steady-state step with unit gravity (CalculiX's "
+                     f"*FREQUENCY factors are wrong on the deck's {ssd} elements)")
     if any(model.point_masses):
         notes.append(f"{len(model.point_masses)} *MASS element(s) counted as point masses (rotary inertia left out "
                      "of the rigid-body inertia)")

@@ -22,10 +22,10 @@ from ..model import DAMPING_MODELS
 from .config_reader import MISSING, Problems, Table
 
 #: carrier kinds read here
-FE_CARRIER_KINDS: tuple[str, ...] = ("calculix",)
+FE_CARRIER_KINDS: tuple[str, ...] = ("calculix", "nastran_bdf")
 #: keys those kinds use beyond the common ones of config_system
 FE_CARRIER_KEYS: tuple[str, ...] = ("deck", "interface", "directions", "base_reference_m", "cache_dir",
-                                    "timeout_s")
+                                    "timeout_s", "units")
 #: keys of one ``[[carrier.interface]]`` point
 INTERFACE_KEYS: tuple[str, ...] = ("name", "node", "node_set", "position_m", "dofs", "tolerance_m")
 #: keys of config_system's [carrier] that an FE kind does not use
@@ -65,11 +65,18 @@ def _interface(t: Table):
     return points, paths
 
 
-def _calculix(t: Table, freq, rebuild: bool = False):
+def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
     from ..fe.user_deck import DIRECTIONS, read_deck
     from ..io.carrier_cache import DEFAULT_CACHE_DIR, cached_deck_carrier
 
-    deck = t.file("deck", what="CalculiX deck")
+    deck = t.file("deck", what="CalculiX deck" if kind == "calculix" else "Nastran deck")
+    units = None
+    if kind == "nastran_bdf":
+        from ..fe.nastran_bdf import UNIT_SYSTEMS
+
+        units = t.string("units", choices=tuple(UNIT_SYSTEMS))
+    elif t.has("units"):
+        t.add("units", f"not used by a carrier of kind {kind!r} (a CalculiX deck is in SI)")
     points, paths = _interface(t)
     fmax = t.number("max_frequency_hz", MISSING if freq is None else 3.0 * freq.max_hz, unit="Hz", gt=0)
     dirs = t.string_list("directions", ["x", "y", "z"], choices=DIRECTIONS)
@@ -84,10 +91,27 @@ def _calculix(t: Table, freq, rebuild: bool = False):
     cache_text = t.string("cache_dir", None)
     for k in _NOT_USED:
         if t.has(k):
-            t.add(k, "not used by a carrier of kind 'calculix' (the deck gives the model and its mass)")
+            t.add(k, f"not used by a carrier of kind {kind!r} (the deck gives the model and its mass)")
     if deck is None or not points or None in points or None in (fmax, dirs, ref, timeout) \
-            or (dkey is not None and dval is None):
+            or (dkey is not None and dval is None) or (kind == "nastran_bdf" and units is None):
         return None, {}
+    cache_dir = t.base_dir / DEFAULT_CACHE_DIR
+    if cache_text is not None:
+        cache_dir = Path(cache_text).expanduser()
+        if not cache_dir.is_absolute():
+            cache_dir = (t.base_dir / cache_dir).resolve()
+    bdf = None
+    if kind == "nastran_bdf":
+        # converted on every load (pyNastran reads the deck, no FE run); the cache is keyed by the
+        # converted deck, so ccx runs once per deck content and settings
+        from ..fe.nastran_bdf import convert_bdf
+
+        try:
+            conv = convert_bdf(deck, cache_dir / f"{deck.stem}-ccx", units=units)
+        except InputError as exc:
+            t.add("deck", str(exc))
+            return None, {}
+        bdf, deck = deck, Path(conv.inp_path)
     try:
         dm = read_deck(deck)
     except InputError as exc:
@@ -104,11 +128,6 @@ def _calculix(t: Table, freq, rebuild: bool = False):
         t.add("damping_model", "'viscous' with the deck's *DAMPING, STRUCTURAL and no damping value; give damping "
               "or q, or leave damping_model out (hysteretic, the deck's loss factor)")
         return None, {}
-    cache_dir = t.base_dir / DEFAULT_CACHE_DIR
-    if cache_text is not None:
-        cache_dir = Path(cache_text).expanduser()
-        if not cache_dir.is_absolute():
-            cache_dir = (t.base_dir / cache_dir).resolve()
     try:
         carrier, meta, hit = cached_deck_carrier(deck, points, fmax, cache_dir=cache_dir, directions=tuple(dirs),
                                                  base_reference_m=tuple(ref), damping=damping,
@@ -128,15 +147,19 @@ def _calculix(t: Table, freq, rebuild: bool = False):
         t.add("deck", str(exc))
         return None, {}
     out = {k: meta[k] for k in ("source", "provenance", "report") if k in meta}
-    out["_source"] = deck
+    if bdf is not None:
+        out["source"] = f"Nastran deck {bdf.name} ({units}) converted to CalculiX (impmob_uq.fe.nastran_bdf)"
+        out["conversion"] = {"units": units, "skipped": dict(conv.skipped), "notes": list(conv.notes),
+                             "mass_kg": float(conv.mass_kg)}
+    out["_source"] = bdf if bdf is not None else deck
     out["_build"] = {"hit": hit, "cache_path": meta.get("cache_path"), "report_lines": meta.get("report_lines", [])}
     return carrier, out
 
 
 def read_fe_carrier(t, kind: str, freq):
     """Carrier of kind ``kind`` (one of :data:`FE_CARRIER_KINDS`) from table ``t``."""
-    if kind == "calculix":
-        carrier, meta = _calculix(t, freq)
+    if kind in ("calculix", "nastran_bdf"):
+        carrier, meta = _calculix(t, freq, kind=kind)
         meta.pop("_build", None)
         return carrier, meta
     t.add("kind", f"{kind!r}: carrier kind not available")
@@ -189,7 +212,7 @@ def build_study_carrier(study, *, out=None, rebuild: bool = False):
         ct.add("kind", f"{kind!r}: 'carrier build' needs an FE carrier; expected one of {list(FE_CARRIER_KINDS)}")
     carrier, meta = None, {}
     if not problems:
-        carrier, meta = _calculix(ct, freq, rebuild=rebuild)
+        carrier, meta = _calculix(ct, freq, rebuild=rebuild, kind=kind)
     if problems or carrier is None:
         raise StudyError(problems.items if problems else ["carrier: could not be built"], path)
     info = dict(meta["_build"])
