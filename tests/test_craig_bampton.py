@@ -324,3 +324,70 @@ def test_npz_and_csv_deliveries_read_back(tmp_path):
     np.savez(tmp_path / "partial.npz", boundary_mass=cb.boundary_mass)
     with pytest.raises(InputError, match=r"lacks array\(s\) \['coupling_mass', 'modal_frequency_hz'\]"):
         read_craig_bampton_npz(tmp_path / "partial.npz")
+
+
+# --------------------------------------------------------------------------- study-file kind "craig_bampton"
+EQUIPMENT = Path(__file__).resolve().parent / "data" / "equipment"
+
+
+def _read_cb(data, plate=False, base=EQUIPMENT):
+    from impmob_uq.study.config_measured import MEASURED_UNIT_KEYS, read_craig_bampton_unit
+    from impmob_uq.study.config_reader import Problems, Table
+
+    problems = Problems()
+    keys = ("name", "kind", "position_m", "total_mass_kg", "q", "damping", "description", "source") + \
+        MEASURED_UNIT_KEYS
+    return read_craig_bampton_unit(Table(problems, "units[0]", dict(data), keys, base), "BOX", plate), problems.items
+
+
+def test_study_file_craig_bampton_npz_gives_the_oracle_unit():
+    """The shipped cb_box.npz (make_equipment_data.py: the box of oracle 2) read through the study-file
+    kind gives the same unit as the reduction in the test, so the same coupled response (oracle 2)."""
+    b, problems = _read_cb({"kind": "craig_bampton", "file": "cb_box.npz", "q": 1 / (2 * XI_BOX),
+                            "interface_dofs": ["d6", "d7", "d14", "d15"]})
+    assert not problems, problems
+    unit = b.build(None)
+    K, M, _ = box_matrices()
+    ref = craig_bampton_reduce(K, M, [0, 1, 8, 9]).to_unit("BOX", ["d6", "d7", "d14", "d15"], damping_ratio=XI_BOX)
+    assert b.dofs == ["d6", "d7", "d14", "d15"] and b.n_modes == ref.n_modes == 8
+    omega = 2 * np.pi * F_HZ
+    assert np.array_equal(unit.apparent_mass_matrix(omega), ref.apparent_mass_matrix(omega))
+    # points: boundary A and B onto carrier points; dofs keeps the z DOFs only (a 2-DOF sub-block)
+    b, problems = _read_cb({"kind": "craig_bampton", "file": "cb_box.npz", "damping": 0.03, "dofs": ["z"],
+                            "points": [{"boundary": "A", "point": "P1", "position_m": [0.1, 0.2]},
+                                       {"boundary": "B", "point": "P2", "position_m": [0.5, 0.2]}]}, plate=True)
+    assert not problems, problems
+    assert b.dofs == ["P1.z", "P2.z"] and b.points == [("P1.z", [0.1, 0.2]), ("P2.z", [0.5, 0.2])]
+    assert b.build(None).boundary_stiffness.shape == (2, 2)
+
+
+def test_study_file_craig_bampton_op4_with_its_punch_file(tmp_path):
+    pytest.importorskip("pyNastran")
+    import shutil
+
+    for f in (OP4, PCH):
+        shutil.copy(f, tmp_path / f.name)
+    grids = ["20110010", "20110020", "20110030", "20110031", "20110032", "20110033", "20110034", "20110035",
+             "20110036", "20110037", "20110038"]
+    b, problems = _read_cb({"kind": "craig_bampton", "file": OP4.name, "punch_file": PCH.name, "blank_cd": "cp",
+                            "q": 25, "points": [{"boundary": g, "point": f"SE.p{i + 1}"} for i, g in enumerate(grids)]},
+                           base=tmp_path)
+    assert not problems, problems
+    assert len(b.dofs) == 51 and b.dofs[:2] == ["SE.p1.x", "SE.p1.y"] and b.n_modes == 39
+    assert any("dropped 15 boundary DOFs" in n for n in b.notes)
+    unit = b.build(None)
+    assert unit.damping_ratio == pytest.approx(np.full(39, 0.02))
+    # problems: a missing point, the wrong matrix name, keys of another format, no damping
+    _, problems = _read_cb({"kind": "craig_bampton", "file": OP4.name, "punch_file": PCH.name, "q": 25,
+                            "points": [{"boundary": g, "point": f"SE.p{i}"} for i, g in enumerate(grids[:-1])]},
+                           base=tmp_path)
+    assert any(p.startswith("units[0].points:") and "['20110038'] have no" in p for p in problems), problems
+    _, problems = _read_cb({"kind": "craig_bampton", "file": OP4.name, "n_boundary": 66, "stiffness_matrix": "KXX",
+                            "q": 25, "interface_dofs": ["a"]}, base=tmp_path)
+    assert any(p.startswith("units[0].file:") and "no matrix named ['KXX']" in p for p in problems), problems
+    _, problems = _read_cb({"kind": "craig_bampton", "file": "cb_box.npz", "n_boundary": 4, "q": 25,
+                            "interface_dofs": ["d6", "d7", "d14", "d15"]})
+    assert any(p.startswith("units[0].n_boundary:") and "only for an OP4 file" in p for p in problems), problems
+    _, problems = _read_cb({"kind": "craig_bampton", "file": "cb_box.npz", "interface_dofs": ["d6", "d7", "d14"]})
+    assert any("missing; give one of ['q', 'damping']" in p for p in problems), problems
+    assert any(p.startswith("units[0].interface_dofs:") and "3 labels for 4 boundary DOFs" in p for p in problems)

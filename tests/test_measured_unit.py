@@ -299,3 +299,64 @@ def test_a_file_dof_list_must_match_the_unit():
         MeasuredUnit.from_frf("U", frf, ("U.y",), file_dofs=("y",))
     with pytest.raises(InputError, match=r"gives DOFs \['x', 'z', 'ry'\] and the unit has \['U.z'\]"):
         MeasuredUnit.from_frf("U", frf, ("U.z",))
+
+
+# --------------------------------------------------------------------------- study-file kind "measured"
+EQUIPMENT = __import__("pathlib").Path(__file__).resolve().parent / "data" / "equipment"
+
+
+def _read(data, plate=False, name="HERITAGE"):
+    from impmob_uq.study.config_measured import MEASURED_UNIT_KEYS, read_measured_unit
+    from impmob_uq.study.config_reader import Problems, Table
+
+    problems = Problems()
+    keys = ("name", "kind", "position_m", "total_mass_kg", "q", "damping", "description", "source") + \
+        MEASURED_UNIT_KEYS
+    t = Table(problems, "units[0]", dict(data), keys, EQUIPMENT)
+    return read_measured_unit(t, name, plate), problems.items
+
+
+def test_study_file_measured_unit_reads_the_shipped_synthetic_data():
+    b, problems = _read({"kind": "measured", "file": "box_measured_z.csv", "total_mass_kg": 8.5})
+    assert not problems
+    assert b.dofs == ["HERITAGE.z"] and b.n_modes == 0 and b.fit is None and b.band_hz == (10.0, 2500.0)
+    unit = b.build(None)
+    assert isinstance(unit, MeasuredUnit) and unit.total_mass_kg == 8.5
+    # the 3 x 3 UFF, two of its DOFs, on a plate point
+    b, problems = _read({"kind": "measured", "file": "box_measured_xyz.uff", "dofs": ["x", "z"], "point": "P",
+                         "position_m": [0.2, 0.3]}, plate=True)
+    assert not problems and b.dofs == ["P.x", "P.z"] and b.points == [("P.x", [0.2, 0.3]), ("P.z", [0.2, 0.3])]
+    assert b.build(None).apparent_mass.shape == (600, 2, 2)
+
+
+def test_study_file_measured_unit_with_a_fit_is_a_modal_unit():
+    """The shipped CSV (1 % noise) fitted: the three modes of make_equipment_data.py (120, 310, 780 Hz)."""
+    b, problems = _read({"kind": "measured", "file": "box_measured_z.csv", "fit": True, "total_mass_kg": 8.5})
+    assert not problems
+    unit = b.build(None)
+    assert isinstance(unit, EquipmentUnit) and b.n_modes == 3 == unit.n_modes
+    assert unit.natural_frequency_hz == pytest.approx([120.0, 310.0, 780.0], rel=1e-3)
+    assert unit.participation[:, 0] ** 2 == pytest.approx([4.0, 2.0, 1.0], rel=0.02)
+    assert b.fit.rms_relative_error["all"] < 0.012 and any("modal fit: 3 modes" in n for n in b.notes)
+
+
+@pytest.mark.parametrize("data, key, fragment", [
+    ({"kind": "measured"}, "file", "missing"),
+    ({"kind": "measured", "file": "absent.csv"}, "file", "not found"),
+    ({"kind": "measured", "file": "box_measured_z.csv", "dofs": ["x"]}, "file", "DOF(s) ['x'] not in the file"),
+    ({"kind": "measured", "file": "box_measured_xyz.uff", "quantity": "accelerance"}, "file",
+     "holds apparent_mass"),
+    ({"kind": "measured", "file": "box_measured_z.csv", "fit_modes": 3}, "fit_modes", "without fit = true"),
+    ({"kind": "measured", "file": "box_measured_z.csv", "q": 20}, "q", "not used by a measured unit"),
+    ({"kind": "measured", "file": "box_measured_z.csv", "format": "xls"}, "format", "not allowed"),
+    ({"kind": "measured", "file": "box_measured_z.csv", "fit": True, "fit_band_hz": [3000, 4000]}, "fit",
+     "holds 0 measured points"),
+])
+def test_study_file_measured_unit_problems(data, key, fragment):
+    from impmob_uq.study.config_measured import MEASURED_UNIT_KEYS, read_measured_unit
+    from impmob_uq.study.config_reader import Problems, Table
+
+    problems = Problems()
+    keys = ("name", "kind", "position_m", "total_mass_kg", "q", "damping") + MEASURED_UNIT_KEYS
+    assert read_measured_unit(Table(problems, "units[0]", data, keys, EQUIPMENT), "HERITAGE", False) is None
+    assert any(p.startswith(f"units[0].{key}:") and fragment in p for p in problems.items), problems.items
