@@ -206,7 +206,7 @@ def test_cli_carrier_build_prints_the_checks(tmp_path, capsys):
     assert "carrier.deck" in err and "Traceback" not in err
     plate = _study(tmp_path, STUDY.replace('kind = "calculix"', 'kind = "plate"'))
     assert main(["carrier", "build", str(plate)]) == 2
-    assert "needs an FE carrier" in capsys.readouterr().err
+    assert "needs a carrier built by CalculiX" in capsys.readouterr().err
 
 
 def _strip_bdf(path: Path) -> Path:
@@ -257,3 +257,16 @@ def test_study_with_a_nastran_bdf_carrier(tmp_path):
     # S4 runs as C3D8I: participation from the steady-state step; the first mode's effective mass
     # is the Euler-Bernoulli 0.6131 of the mass within 1 % (CalculiX's *FREQUENCY table: 9x it)
     assert car.participation[0, 0] ** 2 == pytest.approx(0.6131 * 7.8, rel=0.01)
+
+
+def test_nastran_op2_kind_is_wired(tmp_path):
+    """kind = 'nastran_op2' reads its keys (no FE run); problems name the key."""
+    from impmob_uq.study.config import validate_study
+
+    text = (STUDY.replace('kind = "calculix"', 'kind = "nastran_op2"\nunits = "m-N-s"')
+            .replace('deck = "cantilever.inp"', 'deck = "run.op2"').replace('cache_dir = "cache"\n', ""))
+    path = tmp_path / "op2.toml"
+    path.write_text(text)
+    probs = validate_study(path)
+    assert any(p.startswith("carrier.deck: Nastran OP2 file 'run.op2' not found") for p in probs), probs
+    assert any(p.startswith("carrier.interface[0]: an OP2 carrier takes its interface points by node") for p in probs)

@@ -22,7 +22,7 @@ from ..model import DAMPING_MODELS
 from .config_reader import MISSING, Problems, Table
 
 #: carrier kinds read here
-FE_CARRIER_KINDS: tuple[str, ...] = ("calculix", "nastran_bdf")
+FE_CARRIER_KINDS: tuple[str, ...] = ("calculix", "nastran_bdf", "nastran_op2")
 #: keys those kinds use beyond the common ones of config_system
 FE_CARRIER_KEYS: tuple[str, ...] = ("deck", "interface", "directions", "base_reference_m", "cache_dir",
                                     "timeout_s", "units")
@@ -156,12 +156,56 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
     return carrier, out
 
 
+def _op2(t: Table, freq):
+    """Kind ``"nastran_op2"``: the modes of the user's SOL 103 run (no FE run here)."""
+    from ..fe.nastran_bdf import UNIT_SYSTEMS
+    from ..fe.user_deck import DIRECTIONS
+
+    path = t.file("deck", what="Nastran OP2 file")
+    units = t.string("units", choices=tuple(UNIT_SYSTEMS))
+    points, paths = _interface(t)
+    fmax = t.number("max_frequency_hz", None if freq is None else 3.0 * freq.max_hz, unit="Hz", gt=0)
+    dirs = t.string_list("directions", ["x", "y", "z"], choices=DIRECTIONS)
+    ref = t.number_list("base_reference_m", [0.0, 0.0, 0.0], unit="m", length=3)
+    model = t.string("damping_model", "viscous", choices=DAMPING_MODELS)
+    dkey = t.exclusive(("damping", "q"), required=True, what=" (an OP2 of modes holds no damping)")
+    dval = None if dkey is None else t.number(dkey, gt=0)
+    mass = t.number("mass_kg", None, unit="kg", gt=0)
+    for k in ("file", "cache_dir", "timeout_s"):
+        if t.has(k):
+            t.add(k, "not used by a carrier of kind 'nastran_op2' (the OP2 is read, no FE run)")
+    iface, ok = {}, True
+    for p, where in zip(points, paths):
+        if p is None:
+            ok = False
+        elif p.node is None:
+            t.problems.add(where, "an OP2 carrier takes its interface points by node = <GRID id>")
+            ok = False
+        else:
+            iface[p.name] = (p.node, tuple(p.dofs))
+    if not ok or None in (path, units, dirs, ref, model, dval) or not iface:
+        return None, {}
+    damping = dval if dkey == "damping" else (0.5 / dval if model == "viscous" else 1.0 / dval)
+    from ..fe.nastran_op2 import carrier_from_op2
+
+    try:
+        carrier, _report = carrier_from_op2(path, iface, units=units, max_frequency_hz=fmax, directions=tuple(dirs),
+                                            base_reference_m=tuple(ref), damping=damping, damping_model=model,
+                                            mass_kg=mass)
+    except (InputError, FEError) as exc:
+        t.add("deck", str(exc))
+        return None, {}
+    return carrier, {"source": f"Nastran OP2 {path.name} ({units}, impmob_uq.fe.nastran_op2)", "_source": path}
+
+
 def read_fe_carrier(t, kind: str, freq):
     """Carrier of kind ``kind`` (one of :data:`FE_CARRIER_KINDS`) from table ``t``."""
     if kind in ("calculix", "nastran_bdf"):
         carrier, meta = _calculix(t, freq, kind=kind)
         meta.pop("_build", None)
         return carrier, meta
+    if kind == "nastran_op2":
+        return _op2(t, freq)
     t.add("kind", f"{kind!r}: carrier kind not available")
     return None, {}
 
@@ -208,8 +252,9 @@ def build_study_carrier(study, *, out=None, rebuild: bool = False):
     freq = read_frequency(root) if root.has("frequency") else None
     ct = root.table("carrier", _CARRIER_KEYS)
     kind = None if ct is None else ct.raw("kind")
-    if ct is not None and kind not in FE_CARRIER_KINDS:
-        ct.add("kind", f"{kind!r}: 'carrier build' needs an FE carrier; expected one of {list(FE_CARRIER_KINDS)}")
+    if ct is not None and kind not in ("calculix", "nastran_bdf"):
+        ct.add("kind", f"{kind!r}: 'carrier build' needs a carrier built by CalculiX; expected 'calculix' or "
+               "'nastran_bdf'")
     carrier, meta = None, {}
     if not problems:
         carrier, meta = _calculix(ct, freq, rebuild=rebuild, kind=kind)
