@@ -360,3 +360,59 @@ def test_study_file_measured_unit_problems(data, key, fragment):
     keys = ("name", "kind", "position_m", "total_mass_kg", "q", "damping") + MEASURED_UNIT_KEYS
     assert read_measured_unit(Table(problems, "units[0]", data, keys, EQUIPMENT), "HERITAGE", False) is None
     assert any(p.startswith(f"units[0].{key}:") and fragment in p for p in problems.items), problems.items
+
+
+# --------------------------------------------------------------------------- a unit on two feet, batches
+def _two_foot():
+    """The exact apparent mass of a rigid-based modal unit on two beam nodes (w DOFs d6, d14; T maps
+    the reference heave and pitch to the feet), as a measured unit with the same attachment."""
+    x = np.array([0.4, 0.8])
+    T = np.column_stack([np.ones(2), -(x - 0.6)])
+    modal = EquipmentUnit("U", ("d6", "d14"), [45.0, 140.0, 410.0], 0.03,
+                          [[0.5, 0.08], [0.3, -0.05], [0.2, 0.03]], [[0.3, 0.02], [0.02, 0.01]],
+                          attachment=T, reference_dofs=("U.z", "U.ry"))
+    f = np.geomspace(5, 3000, 900)
+    meas = MeasuredUnit("U", ("d6", "d14"), f, modal.apparent_mass_matrix(2 * np.pi * f), attachment=T,
+                        reference_dofs=("U.z", "U.ry"))
+    return modal, meas, f
+
+
+def test_a_measured_unit_on_two_feet_gives_the_modal_units_response():
+    """The unit protocol's attachment: interface and reference channels of the measured unit equal the
+    modal unit's (no noise, the study grid on the measured points: rounding, 1e-10)."""
+    modal, meas, f = _two_foot()
+    car, _ = beam_carrier([6, 14])
+    exc = Excitation.base(FlatSpectrum(1.0))
+    a = solve(CoupledSystem(car, (modal,), exc), f, keep_transfer=True, include_modal=False)
+    b = solve(CoupledSystem(car, (meas,), exc), f, keep_transfer=True, include_modal=False)
+    assert a.channels.names == b.channels.names and any("/ref_accel/" in n for n in b.channels.names)
+    assert np.max(np.abs(b.psd - a.psd) / np.abs(a.psd).max(axis=0)) < 1e-10
+    assert np.max(np.abs(b.h_reference["U"] - a.h_reference["U"])) / np.max(np.abs(a.h_reference["U"])) < 1e-10
+
+
+def test_a_batched_carrier_with_a_measured_unit_equals_the_loop():
+    """The measured unit has no batch axes: with 3 carrier samples in one call each sample equals its own
+    solve (1e-12)."""
+    from dataclasses import replace
+
+    car, _ = beam_carrier([4, 10, 16], with_g=False)  # full modal base (a scaled G would not fit the modes)
+    f = np.geomspace(20, 2000, 300)
+    meas = MeasuredUnit("BOX", ("d10",), f, exact(f))
+    fn = car.natural_frequency_hz * np.array([[0.95], [1.0], [1.08]])
+    exc = Excitation.base(FlatSpectrum(1.0))
+    batch = solve(CoupledSystem(replace(car, natural_frequency_hz=fn), (meas,), exc), f)
+    for s in range(3):
+        one = solve(CoupledSystem(replace(car, natural_frequency_hz=fn[s]), (meas,), exc), f)
+        assert np.max(np.abs(batch.psd[s] - one.psd) / np.abs(one.psd).max(axis=0)) < 1e-12
+
+
+def test_the_fit_of_a_unit_on_two_feet_keeps_its_attachment():
+    from impmob_uq.equipment.modal_fit import fit_measured_unit
+
+    modal, meas, f = _two_foot()
+    fit = fit_measured_unit(meas, n_modes=3)
+    u = fit.unit
+    assert u.interface_dofs == ("d6", "d14") and u.reference_dofs == ("U.z", "U.ry")
+    assert np.array_equal(u.attachment, meas.attachment)
+    assert u.natural_frequency_hz == pytest.approx([45.0, 140.0, 410.0], rel=1e-6)  # exact data: rounding
+    assert fit.rms_relative_error["all"] < 1e-6
