@@ -322,11 +322,16 @@ def test_study_file_measured_unit_reads_the_shipped_synthetic_data():
     assert b.dofs == ["HERITAGE.z"] and b.n_modes == 0 and b.fit is None and b.band_hz == (10.0, 2500.0)
     unit = b.build(None)
     assert isinstance(unit, MeasuredUnit) and unit.total_mass_kg == 8.5
-    # the 3 x 3 UFF, two of its DOFs, on a plate point
-    b, problems = _read({"kind": "measured", "file": "box_measured_xyz.uff", "dofs": ["x", "z"], "point": "P",
-                         "position_m": [0.2, 0.3]}, plate=True)
-    assert not problems and b.dofs == ["P.x", "P.z"] and b.points == [("P.x", [0.2, 0.3]), ("P.z", [0.2, 0.3])]
+    # the 3 x 3 UFF, two of its DOFs
+    b, problems = _read({"kind": "measured", "file": "box_measured_xyz.uff", "dofs": ["x", "z"], "point": "P"})
+    assert not problems and b.dofs == ["P.x", "P.z"] and b.points == []
     assert b.build(None).apparent_mass.shape == (600, 2, 2)
+    # on a plate point: its z DOF only
+    b, problems = _read({"kind": "measured", "file": "box_measured_xyz.uff", "dofs": ["z"], "point": "P",
+                         "position_m": [0.2, 0.3]}, plate=True)
+    assert not problems and b.dofs == ["P.z"] and b.points == [("P.z", [0.2, 0.3])]
+    _, problems = _read({"kind": "measured", "file": "box_measured_xyz.uff", "position_m": [0.2, 0.3]}, plate=True)
+    assert any(p.startswith("units[0].dofs:") and "expected dofs = ['z']" in p for p in problems), problems
 
 
 def test_study_file_measured_unit_with_a_fit_is_a_modal_unit():

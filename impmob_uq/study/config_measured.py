@@ -132,12 +132,27 @@ def read_measured_unit(t, name: str | None, plate: bool):
             return None
         notes += list(result.notes)
         notes.append(f"modal fit: {result.unit.n_modes} modes, rms relative error {result.rms_relative_error['all']:.3g}")
+    if plate and list(chosen) != ["z"]:
+        t.add("dofs", f"{list(chosen)}: a plate carrier has one out-of-plane DOF per point; expected dofs = ['z']")
     if name is None or len(t.problems) > n0:
         return None
     built = unit if result is None else result.unit
     points = [(d, list(position)) for d in labels] if plate else []
     return UnitBuilder(name=name, path=t.path, n_modes=built.n_modes, dofs=list(labels), points=points,
-                       make=lambda carrier: built, notes=notes, fit=result, band_hz=unit.band_hz)
+                       make=_maker(name, built), notes=notes, fit=result, band_hz=unit.band_hz)
+
+
+def _maker(name, unit):
+    """build(carrier): the unit, once its interface DOFs are checked against the carrier."""
+    def make(carrier):
+        labels = getattr(carrier, "dof_labels", None)
+        if labels is not None:
+            missing = [d for d in unit.interface_dofs if d not in labels]
+            if missing:
+                raise InputError(f"interface DOF(s) {missing} of unit {name!r} are not carrier DOFs; carrier DOFs are "
+                                 f"{list(labels)}")
+        return unit
+    return make
 
 
 # --------------------------------------------------------------------------- Craig-Bampton
@@ -222,6 +237,10 @@ def read_craig_bampton_unit(t, name: str | None, plate: bool):
             t.add("dofs", f"{dofs_filter} selects none of the boundary DOFs {list(cb.boundary_dofs)[:8]}...")
             return None
     names = [cb.boundary_dofs[i] for i in keep]
+    if plate and any(n.rsplit(".", 1)[-1] != "z" for n in names):
+        t.add("dofs", "a plate carrier has one out-of-plane DOF per point; expected dofs = ['z'] (the boundary DOFs "
+              "along z)")
+        return None
     labels, points = None, []
     if how == "interface_dofs":
         labels = t.string_list("interface_dofs")
@@ -274,4 +293,4 @@ def read_craig_bampton_unit(t, name: str | None, plate: bool):
         t.add(how, str(exc))
         return None
     return UnitBuilder(name=name, path=t.path, n_modes=unit.n_modes, dofs=list(labels), points=points,
-                       make=lambda carrier: unit, notes=list(cb.notes))
+                       make=_maker(name, unit), notes=list(cb.notes))
