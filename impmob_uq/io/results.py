@@ -156,7 +156,8 @@ def write_results(result, results_root="results", *, report: bool = True, quiet:
                 if report:
                     from ..study.report import build_report
 
-                    build_report(partial, quiet=quiet, pdf=True)
+                    build_report(partial, quiet=quiet, pdf=True,
+                                 n_jobs=int((getattr(result, "run_info", None) or {}).get("n_jobs") or 1))
                 manifest["files"] = sorted(str(p.relative_to(partial)) for p in partial.rglob("*")
                                            if p.is_file() and p.name != "run_info.json") + ["manifest.json"]
                 manifest["files"] = sorted(set(manifest["files"]))

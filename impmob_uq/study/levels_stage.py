@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
 from ..errors import InputError
 from ..levels.envelope import EnvelopeOptions, max_hold_smooth
@@ -54,12 +55,38 @@ class LevelsResult:
     messages: tuple = ()
 
 
-def compute_levels(study, mc_run, nominal) -> LevelsResult:
-    """Derive the levels of every unit from the Monte Carlo run (none without its PSDs)."""
+def _unit_levels(f, acc, frc, free, modal, nominal, lv_kw, mt_kw):
+    """The envelopes of one unit: its levels (Eqs. of levels/qualification) and margins against
+    the blanket practice (levels/margins); the costly part of the stage, run per unit.
+
+    BLAS runs on one thread here: the envelope's linear programs and SLSQP steps take a
+    different path with a multi-threaded BLAS (other rounding of the same sums), so without the
+    pin the levels would depend on the machine's core count and on where they are computed."""
+    with threadpool_limits(1), warnings.catch_warnings():
+        warnings.simplefilter("ignore", SmallSampleWarning)
+        lv = derive_levels(f, acc, nominal_accel_psd=nominal["accel"], samples_force_psd=frc,
+                           nominal_force_psd=nominal["force"], samples_modal_psd=modal, **lv_kw)
+        mt = derive_margins(f, acc, lv, nominal_free_psd=nominal["free"], samples_free_psd=free, **mt_kw)
+    return lv, mt
+
+
+def _map_units(jobs, n_jobs: int):
+    """``_unit_levels`` over the units, in order; in ``n_jobs`` worker processes when more than
+    one (the same numbers: each unit's envelopes are a pure function of its inputs)."""
+    if n_jobs > 1 and len(jobs) > 1:
+        from joblib import Parallel, delayed
+
+        return Parallel(n_jobs=min(n_jobs, len(jobs)), backend="loky")(delayed(_unit_levels)(*j) for j in jobs)
+    return [_unit_levels(*j) for j in jobs]
+
+
+def compute_levels(study, mc_run, nominal, n_jobs: int = 1) -> LevelsResult:
+    """Derive the levels of every unit from the Monte Carlo run (none without its PSDs).
+
+    ``n_jobs`` > 1 derives the units' envelopes in that many worker processes (same numbers)."""
     if mc_run is None or mc_run.psd is None:
         return LevelsResult()
     s = study.levels
-    specs, tables = {}, {}
     f = np.asarray(mc_run.f_hz)
     ok = ~mc_run.failed
     psd_column = {int(c): j for j, c in enumerate(mc_run.psd_channels)}  # channel -> column of mc_run.psd
@@ -81,26 +108,33 @@ def compute_levels(study, mc_run, nominal) -> LevelsResult:
         c = _find(nominal.channels, key)
         return None if c is None else nominal.psd[:, c]
 
-    summary, margins, bands, forces, tables_bp, exceed, messages = [], [], [], [], [], [], []
-    excess, load_factors = [], []
     options = env["envelope"]
+    keys, jobs = [], []
     for u in study.system.units:
         dof = u.interface_dofs[0]
         acc, frc, free = ({"unit": u.name, "quantity": q, "dof": dof} for q in ("accel", "force", "free_accel"))
-        acc_name = nominal.channels.names[nominal.channels.index(**acc)]
         modal = {m: samples(unit=u.name, quantity="modal", mode=m) for m in u.mode_labels} if s.modal else None
         if modal is not None and any(v is None for v in modal.values()):
             modal = None
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SmallSampleWarning)
-            lv = derive_levels(
-                f, samples(**acc), unit_name=u.name, nominal_accel_psd=nom(**acc), samples_force_psd=samples(**frc),
-                nominal_force_psd=nom(**frc), samples_modal_psd=modal, statistic=s.statistic,
-                method=s.statistic_method, margin_db=s.margin_db, **env)
-            mt = derive_margins(
-                f, samples(**acc), lv, nominal_free_psd=nom(**free), samples_free_psd=samples(**free),
-                blanket_factor_db=s.blanket_factor_db, generic_spec=s.generic_spec, beta=s.beta,
-                confidence=study.outputs.exceedance_confidence, **env)
+        lv_kw = dict(unit_name=u.name, statistic=s.statistic, method=s.statistic_method, margin_db=s.margin_db,
+                     **env)
+        mt_kw = dict(blanket_factor_db=s.blanket_factor_db, generic_spec=s.generic_spec, beta=s.beta,
+                     confidence=study.outputs.exceedance_confidence, **env)
+        keys.append((dof, acc, frc, free))
+        jobs.append((f, samples(**acc), samples(**frc), samples(**free), modal,
+                     {"accel": nom(**acc), "force": nom(**frc), "free": nom(**free)}, lv_kw, mt_kw))
+    derived = _map_units(jobs, n_jobs)
+    with threadpool_limits(1):  # the rest of the stage as reproducible as the envelopes (see _unit_levels)
+        return _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived)
+
+
+def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -> LevelsResult:
+    """Tables and specs of the levels stage from each unit's derived levels and margins."""
+    specs, tables = {}, {}
+    summary, margins, bands, forces, tables_bp, exceed, messages = [], [], [], [], [], [], []
+    excess, load_factors = [], []
+    for u, (dof, acc, frc, free), (lv, mt) in zip(study.system.units, keys, derived):
+        acc_name = nominal.channels.names[nominal.channels.index(**acc)]
         stem = "levels/" + _safe(u.name)
         a = lv.acceleration
         specs[f"{stem}_acceptance"] = (a.acceptance, f"{u.name} acceptance = envelope of {a.statistic_label}")

@@ -690,6 +690,19 @@ def plot_executive(results, out_path) -> Path | None:
     return _save(fig, out_path)
 
 
+def coupled_vs_bare_channels(results, unit: str) -> tuple[str, str] | None:
+    """``(<unit>/accel/<dof>, <unit>/free_accel/<dof>)`` when both have data to draw, else None."""
+    res = as_results(results)
+    pct = res.frame("psd_percentiles")
+    nom = res.frame("nominal_psd")
+    coupled = _accel_channel(res, unit)
+    if coupled is None:
+        return None
+    bare = coupled.replace(f"{unit}/accel/", f"{unit}/free_accel/", 1)
+    have_bare = (pct is not None and _rows(pct, "channel", bare) is not None) or (nom is not None and bare in nom)
+    return (coupled, bare) if have_bare else None
+
+
 def plot_coupled_vs_bare(results, unit: str, out_path) -> Path | None:
     """The unit's coupled interface acceleration PSD over the bare-carrier (hard-mounted) one.
 
@@ -701,13 +714,10 @@ def plot_coupled_vs_bare(results, unit: str, out_path) -> Path | None:
     res = as_results(results)
     pct = res.frame("psd_percentiles")
     nom = res.frame("nominal_psd")
-    coupled = _accel_channel(res, unit)
-    if coupled is None:
+    pair = coupled_vs_bare_channels(res, unit)
+    if pair is None:
         return None
-    bare = coupled.replace(f"{unit}/accel/", f"{unit}/free_accel/", 1)
-    have_bare = (pct is not None and _rows(pct, "channel", bare) is not None) or (nom is not None and bare in nom)
-    if not have_bare:
-        return None
+    coupled, bare = pair
     fig = _figure()
     ax = fig.add_subplot()
     drawn, fs = [], []

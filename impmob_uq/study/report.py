@@ -516,46 +516,54 @@ class _Builder:
                     "Per unit: the statistical test spec grms against the blanket spec it replaces.")
 
     def levels(self, units):
-        self.add(_Heading("Test levels"))
-        any_spec = False
+        self.levels_head()
         for unit in units:
-            specs = self.res.level_specs(unit)
-            if not specs:
-                continue
-            any_spec = True
-            self.add(_Heading(unit, 3))
-            group = _Group()
-            for kind, ls in specs.items():
-                if kind.endswith("_notched"):
-                    continue
-                force = kind.startswith("force")
-                t = ls.table[[c for c in ("frequency_hz", "asd", "slope_db_oct") if c in ls.table]]
-                asd_unit = "N²/Hz" if force else "g²/Hz"
-                rms_word = "N rms" if force else "grms"
-                tab = _table(t, {"frequency_hz": "Frequency [Hz]", "asd": f"ASD [{asd_unit}]",
-                                 "slope_db_oct": "Slope [dB/oct]"},
-                             f"{unit} {ls.label}: overall {format_number(ls.grms)} {rms_word}")
-                group.tables.append(tab)
-            self.add(group)
-            notes = [ls.comment for ls in specs.values() if ls.comment]
-            if notes:
-                self.note("; ".join(dict.fromkeys(notes)) + ".")
-            self.figure(_plots.plot_levels, f"levels_{_safe(unit)}",
-                        f"{unit}: the statistic the specs envelope, statistical acceptance/qualification specs, "
-                        "blanket-factor specs and the P50-P95 band of the coupled interface acceleration.", unit)
-            notched = specs.get("qualification_notched")
-            if notched is not None:
-                self.add(_notch_table(unit, notched, specs.get("qualification")))
-            for ch in self.res.channels(("force",)):
-                if ch.split("/")[0] == unit:
-                    self.figure(_plots.plot_psd_bands, f"psd_{_safe(ch)}",
-                                f"{ch}: P50-P95 and P95-P99 bands over the Monte Carlo samples, P50, nominal "
-                                "response and the force-limit spec.", ch)
-        if not any_spec:
+            self.levels_unit(unit)
+        self.levels_tail(units)
+
+    def levels_head(self):
+        self.add(_Heading("Test levels"))
+
+    def levels_tail(self, units):
+        if not any(self.res.level_specs(u) for u in units):
             self.note("No levels/<unit>_<kind>.csv files: no breakpoint tables.")
             for ch in self.res.channels(self.quantities):
                 self.figure(_plots.plot_psd_bands, f"psd_{_safe(ch)}",
                             f"{ch}: percentile bands, P50 and nominal response.", ch)
+
+    def levels_unit(self, unit):
+        """One unit's level tables and figures (nothing when it has no level files)."""
+        specs = self.res.level_specs(unit)
+        if not specs:
+            return
+        self.add(_Heading(unit, 3))
+        group = _Group()
+        for kind, ls in specs.items():
+            if kind.endswith("_notched"):
+                continue
+            force = kind.startswith("force")
+            t = ls.table[[c for c in ("frequency_hz", "asd", "slope_db_oct") if c in ls.table]]
+            asd_unit = "N²/Hz" if force else "g²/Hz"
+            rms_word = "N rms" if force else "grms"
+            tab = _table(t, {"frequency_hz": "Frequency [Hz]", "asd": f"ASD [{asd_unit}]",
+                             "slope_db_oct": "Slope [dB/oct]"},
+                         f"{unit} {ls.label}: overall {format_number(ls.grms)} {rms_word}")
+            group.tables.append(tab)
+        self.add(group)
+        notes = [ls.comment for ls in specs.values() if ls.comment]
+        if notes:
+            self.note("; ".join(dict.fromkeys(notes)) + ".")
+        self.figure(_plots.plot_levels, f"levels_{_safe(unit)}",
+                    f"{unit}: the statistic the specs envelope, statistical acceptance/qualification specs, "
+                    "blanket-factor specs and the P50-P95 band of the coupled interface acceleration.", unit)
+        notched = specs.get("qualification_notched")
+        if notched is not None:
+            self.add(_notch_table(unit, notched, specs.get("qualification")))
+        for ch in self.res.channels(("force",)):
+            if ch.split("/")[0] == unit:
+                self.figure(_plots.plot_psd_bands, f"psd_{_safe(ch)}",
+                            f"{ch}: P50-P95 and P95-P99 bands over the Monte Carlo samples, P50, nominal "
+                            "response and the force-limit spec.", ch)
 
     def envelope_price(self, units):
         """The levels side of issue 16: excess over the statistic, trade tables, load factors."""
@@ -665,12 +673,21 @@ class _Builder:
                                     "interval)" + (f"; event: {what}" if what else ""), keys=("channel",)))
 
     def interface(self, units):
+        self.interface_head()
+        for u in units:
+            self.interface_unit(u)
+        self.interface_tail(units)
+
+    def interface_head(self):
         self.add(_Heading("Coupled against bare-carrier interface environment"))
-        drawn = [u for u in units
-                 if self.figure(_plots.plot_coupled_vs_bare, f"coupled_vs_bare_{_safe(u)}",
-                                f"{u}: coupled interface acceleration PSD (unit mounted) over the bare-carrier "
-                                "(hard-mounted, unit absent) PSD at the same point.", u) is not None]
-        if not drawn:
+
+    def interface_unit(self, u):
+        self.figure(_plots.plot_coupled_vs_bare, f"coupled_vs_bare_{_safe(u)}",
+                    f"{u}: coupled interface acceleration PSD (unit mounted) over the bare-carrier "
+                    "(hard-mounted, unit absent) PSD at the same point.", u)
+
+    def interface_tail(self, units):
+        if not any(_plots.coupled_vs_bare_channels(self.res, u) for u in units):
             self.note("No free_accel channels in psd_percentiles.csv / nominal_psd.csv: no coupled vs "
                       "bare-carrier overlay.")
 
@@ -1003,8 +1020,56 @@ def html_to_pdf(html_path, pdf_path, *, chromium: str | None = None, timeout: fl
 # --------------------------------------------------------------------------------------------
 # the build
 # --------------------------------------------------------------------------------------------
+#: the report's sections in order (``_Builder`` methods); those taking the unit list
+SECTIONS = ("header", "executive", "levels", "envelope_price", "margins", "interface", "load_paths", "force_limits",
+            "rms", "sobol", "morris", "provenance", "failures", "summary", "manifest")
+_UNIT_SECTIONS = frozenset({"levels", "envelope_price", "interface", "sobol"})
+
+
+def _sections(res, plot_dir: Path, quantities, tasks, units):
+    """Build the report parts ``tasks`` (``(method, *args)`` of :class:`_Builder`, or a section
+    name): (blocks, figures, title or None)."""
+    if isinstance(res, (str, os.PathLike)):  # in a worker process: read the folder there
+        res = _plots.ResultsFolder(Path(res))
+    b = _Builder(res, plot_dir, quantities)
+    for task in tasks:
+        if isinstance(task, str):
+            getattr(b, task)(units) if task in _UNIT_SECTIONS else getattr(b, task)()
+        else:
+            getattr(b, task[0])(*task[1:])
+    return b.blocks, b.figures, getattr(b, "title", None)
+
+
+def _tasks(units) -> list:
+    """The sections as tasks, the long ones split per unit (same blocks in the same order)."""
+    out = []
+    for name in SECTIONS:
+        if name in ("levels", "interface"):
+            out += [(f"{name}_head",)] + [(f"{name}_unit", u) for u in units] + [(f"{name}_tail", units)]
+        else:
+            out.append(name)
+    return out
+
+
+def _build_sections(res, plot_dir: Path, quantities, units, n_jobs: int):
+    """Every section in order; with ``n_jobs`` > 1 and a report of a folder on disk, sections are
+    drawn in worker processes, one task per section (the figures are the same files: each
+    section is a pure function of the folder)."""
+    if n_jobs > 1 and res.path is not None and not res._frames:
+        from joblib import Parallel, delayed
+
+        parts = Parallel(n_jobs=n_jobs, backend="loky")(
+            delayed(_sections)(str(res.path), plot_dir, quantities, (task,), units) for task in _tasks(units))
+    else:
+        parts = [_sections(res, plot_dir, quantities, SECTIONS, units)]
+    blocks = [blk for p in parts for blk in p[0]]
+    figures = [fig for p in parts for fig in p[1]]
+    title = next(p[2] for p in parts if p[2] is not None)
+    return blocks, figures, title
+
+
 def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet: bool = True,
-                 pdf: bool = False) -> tuple[Path, Path]:
+                 pdf: bool = False, n_jobs: int = 1) -> tuple[Path, Path]:
     """Make the figures, ``report.md`` and the self-contained ``report.html`` of a study result.
 
     Parameters
@@ -1024,6 +1089,9 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
         Also print ``report.pdf`` from the HTML with headless Chromium (:func:`html_to_pdf`,
         several seconds); skipped with a note on stderr when Chromium is not installed. The
         results writer and the CLI ask for it; the default is off.
+    n_jobs : int
+        Draw the sections' figures in this many worker processes (a folder on disk only); the
+        files are the same with any value.
 
     Returns
     -------
@@ -1058,26 +1126,11 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
     try:
         plot_dir = tmp / "plots"
         plot_dir.mkdir()
-        b = _Builder(res, plot_dir, quantities)
         units = res.units()
         with phase("report: figures and documents", enabled=not quiet):
-            b.header()
-            b.executive()
-            b.levels(units)
-            b.envelope_price(units)
-            b.margins()
-            b.interface(units)
-            b.load_paths()
-            b.force_limits()
-            b.rms()
-            b.sobol(units)
-            b.morris()
-            b.provenance()
-            b.failures()
-            b.summary()
-            b.manifest()
-            (tmp / "report.md").write_text(_render_md(b.blocks), encoding="utf-8", newline="\n")
-            (tmp / "report.html").write_text(_render_html(b.title, b.blocks), encoding="utf-8", newline="\n")
+            blocks, figures, title = _build_sections(res, plot_dir, quantities, units, n_jobs)
+            (tmp / "report.md").write_text(_render_md(blocks), encoding="utf-8", newline="\n")
+            (tmp / "report.html").write_text(_render_html(title, blocks), encoding="utf-8", newline="\n")
         made_pdf = None
         if pdf:
             with phase("report: PDF (headless Chromium)", enabled=not quiet):
@@ -1088,7 +1141,7 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
         # everything exists: move into place, the two documents last
         final_plots = root / "plots"
         final_plots.mkdir(exist_ok=True)
-        for fig in b.figures:
+        for fig in figures:
             os.replace(fig.path, final_plots / fig.path.name)
         md_path, html_path = root / "report.md", root / "report.html"
         if made_pdf is not None:

@@ -87,7 +87,7 @@ def run_study(
     with say.phase("summaries (percentiles, statistics, Sobol, Morris)"):
         tables, notes = _summaries(study, designs, runs, nominal, adaptive, replicas)
     with say.phase("levels (envelopes, margins, force limits)"):
-        levels = compute_levels(study, runs.get("monte_carlo"), nominal)
+        levels = compute_levels(study, runs.get("monte_carlo"), nominal, n_jobs=execution.n_jobs)
     tables.update(levels.tables)
     summary = summaries.summary_table(study, {**tables, "levels_summary": levels.summary}, nominal)
     tables["summary"] = summary
