@@ -421,3 +421,38 @@ def test_the_fit_of_a_unit_on_two_feet_keeps_its_attachment():
     assert np.array_equal(u.attachment, meas.attachment)
     assert u.natural_frequency_hz == pytest.approx([45.0, 140.0, 410.0], rel=1e-6)  # exact data: rounding
     assert fit.rms_relative_error["all"] < 1e-6
+
+
+def test_a_study_file_with_a_measured_unit_loads_and_solves(tmp_path):
+    """tests/data/study_table.toml with unit B replaced by the shipped synthetic measurement (the unit of
+    make_equipment_data.py: 8.5 kg, modes 120/310/780 Hz, 1 % noise): as measured it is not sampled; with
+    fit = true its three fitted modes are UQ parameters. On a fine grid (3000 points) the interface rms of
+    the measured unit is within 1 % of the exact modal unit's (observed 0.48 %: the noise averages out),
+    the fitted unit's to 3e-6 (observed; the fit averages the noise). (On the fixture's own 100-point grid the measured unit is 12 %
+    off: the noise at the few points near the coupled resonance is amplified by |S| ~ Q, see the
+    noise-bound test above, and does not average out; the exact FRF as measured data gives 5e-7 there.)"""
+    import shutil
+    from dataclasses import replace
+
+    from impmob_uq.study.config import load_study
+
+    data = __import__("pathlib").Path(__file__).resolve().parent / "data"
+    for f in ("study_table_modes.csv", "study_table_compliance.csv", "study_unit_modes.csv", "study_input_psd.csv"):
+        shutil.copy(data / f, tmp_path / f)
+    shutil.copy(EQUIPMENT / "box_measured_z.csv", tmp_path / "box.csv")
+    text = (data / "study_table.toml").read_text()
+    old = '[[units]]\nname = "B"\nmodes = [[480.0, 1.5]]\nq = [25]\ntotal_mass_kg = "2000 g"'
+    assert old in text
+    new = '[[units]]\nname = "B"\nkind = "measured"\nfile = "box.csv"\ntotal_mass_kg = 8.5'
+    (tmp_path / "measured.toml").write_text(text.replace(old, new))
+    (tmp_path / "fitted.toml").write_text(text.replace(old, new + "\nfit = true"))
+    meas, fitted = load_study(tmp_path / "measured.toml"), load_study(tmp_path / "fitted.toml")
+    assert isinstance(meas.system.units[1], MeasuredUnit) and not any(n.startswith("B.") for n in meas.space.names)
+    assert {"B.f1", "B.f2", "B.f3"} <= set(fitted.space.names)
+    exact_b = EquipmentUnit("B", ("B.z",), FN, XI, np.sqrt(MEFF)[:, None], [[MB]])
+    fine = np.geomspace(20, 2000, 3000)
+    ref = solve(replace(meas.system, units=(meas.system.units[0], exact_b)), fine)
+    ch = ref.channels.index("B", "accel", "B.z")
+    g_ref = ref.grms()[ch]
+    assert abs(solve(fitted.system, fine).grms()[ch] / g_ref - 1) < 0.01
+    assert abs(solve(meas.system, fine).grms()[ch] / g_ref - 1) < 0.01

@@ -121,6 +121,9 @@ def read_measured_unit(t, name: str | None, plate: bool):
         t.add("file", str(exc))
         return None
     notes = list(frf.notes)
+    res = unit.resolution
+    notes.append(f"measured {unit.band_hz[0]:g}-{unit.band_hz[1]:g} Hz, df/f up to {100 * res:.2g} %: peaks of Q up "
+                 f"to {0.1 / res:.0f} interpolated within 1 %")
     result = None
     if fit:
         from ..equipment.modal_fit import fit_measured_unit

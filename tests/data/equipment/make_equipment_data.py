@@ -14,7 +14,8 @@ from impmob_uq.io.frf_files import write_frf_csv, write_frf_uff
 from impmob_uq.physics.impedance import apparent_mass
 
 HERE = Path(__file__).resolve().parent
-F = np.geomspace(10.0, 2500.0, 600)
+F = np.geomspace(10.0, 2500.0, 2000)  # df/f = 0.28 %: peaks of Q = 25 within 0.5 % (measured.py)
+F_UFF = np.geomspace(10.0, 2500.0, 600)
 # the "measured" unit: modes at 120, 310, 780 Hz, participation (x, y, z) per mode, residual mass
 FN, XI = np.array([120.0, 310.0, 780.0]), np.array([0.02, 0.03, 0.025])
 L = np.array([[0.3, 0.2, 2.0], [1.2, -0.1, np.sqrt(2.0)], [0.1, 0.6, 1.0]])  # [kg^1/2]
@@ -29,7 +30,8 @@ def main():
     write_frf_csv(HERE / "box_measured_z.csv", z, header=(
         "SYNTHETIC apparent mass [kg] along z of a modal unit (120, 310, 780 Hz; m_eff 4, 2, 1 kg;\n"
         "residual 1.5 kg) with 1 % complex noise (seed 11); written by make_equipment_data.py"))
-    write_frf_uff(HERE / "box_measured_xyz.uff", FrfMatrix(F, m, ("x", "y", "z"), "apparent_mass", "synthetic"))
+    m_uff = apparent_mass(2 * np.pi * F_UFF, FN, XI, L, MB)
+    write_frf_uff(HERE / "box_measured_xyz.uff", FrfMatrix(F_UFF, m_uff, ("x", "y", "z"), "apparent_mass", "synthetic"))
     sys.path.insert(0, str(HERE.parents[1]))
     from test_craig_bampton import box_matrices
 
