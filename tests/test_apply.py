@@ -123,7 +123,7 @@ def test_each_target_applies_its_closed_form():
 def test_modes_each_field_accepts():
     s = metop_like_system()
     assert set(FIELDS) == {("carrier", f) for f in ("stiffness", "frequency", "damping", "q", "shape")} | {
-        ("unit", f) for f in ("frequency", "damping", "q", "mass", "residual_mass")} | {("excitation", f) for f in ("level", "acoustic_level", "sound_speed")}
+        ("unit", f) for f in ("frequency", "damping", "q", "mass", "residual_mass", "rigid_mass", "inertia", *[f"mass_{d}" for d in ("x", "y", "z", "rx", "ry", "rz")], *[f"cg_{a}" for a in "xyz"], *[f"inertia_{a}{a}" for a in "xyz"])} | {("excitation", f) for f in ("level", "acoustic_level", "sound_speed")}
     with pytest.raises(InputError, match=r"carrier.shape takes mode 'factor', not 'value'"):
         bind(s, ["x"], ["carrier.shape[1]"], ["value"])
     with pytest.raises(InputError, match=r"carrier.stiffness takes mode 'factor', not 'value'"):

@@ -19,7 +19,7 @@ from ..model import DAMPING_MODELS, Carrier, CoupledSystem, EquipmentUnit, Excit
 from .config_provenance import Provenance, file_row, modes_summary, source_rows
 from .config_reader import MISSING, Problems, Table, suggest
 from .config_fe_carrier import FE_CARRIER_KEYS, FE_CARRIER_KINDS, read_fe_carrier
-from .config_units import UNIT_KIND_KEYS, UNIT_KINDS, read_unit_kind
+from .config_units import UNIT_KIND_KEYS, UNIT_KINDS, read_unit_kind, reject_kind_keys
 
 __all__ = ["FrequencySettings", "CarrierSettings", "read_frequency", "read_system"]
 
@@ -205,6 +205,7 @@ def _read_unit(t: Table, plate: bool, names_seen: set[str]) -> _UnitSpec | None:
         if name is None:
             return None
         return _UnitSpec(name, None, None, t.path, None, None, None, builder)
+    reject_kind_keys(t)  # keys of the other kinds (config_units)
     dof = t.string("dof", f"{name}.z" if name else None)
     position = None
     if plate:

@@ -16,7 +16,19 @@ target                           meaning
 ``unit:NAME.mass[i|*]``          unit effective masses [kg] (L_n x sqrt(factor)); for a 1-DOF
                                  unit with a total mass the residual mass takes up the change
                                  (total mass is weighed, effective masses are not), floored at 0
+``unit:NAME.mass_<dof>[i|*]``    effective mass of mode i in one unit DOF direction, ``<dof>`` one of
+                                 x, y, z, rx, ry, rz (the unit DOF whose label ends in it): that
+                                 component of L_n x sqrt(factor); ``value`` sets L_n,dof^2 [kg,
+                                 kg m^2]
 ``unit:NAME.residual_mass``      unit residual mass m_B
+``unit:NAME.rigid_mass``         effective-mass-table units: rigid mass (factor on the mass and the
+                                 inertia, the CG kept; ``value`` sets the mass [kg])
+``unit:NAME.cg_x`` (y, z)        effective-mass-table units with mass, CG and inertia: CG
+                                 coordinate (``value`` [m]; ``factor`` on its offset from the
+                                 reference point)
+``unit:NAME.inertia``            the same units: factor on the inertia tensor about the CG
+``unit:NAME.inertia_xx`` (yy,    the same units: one diagonal term of the inertia about the CG
+zz)                              (factor or ``value`` [kg m^2])
 ``excitation.level``             input PSD level of the base and point-force sources (the
                                  mechanical path; not the acoustic source, which has its own)
 ``excitation.acoustic_level``    acoustic pressure PSD level only (the SPL offset)
@@ -34,6 +46,12 @@ what the truncated modes contribute. Every other switch of the nominal system
 (``use_residual``, ``damped_residual``, ...) is carried to the samples unchanged: the batched
 system is ``dataclasses.replace(system, carrier=..., units=...)``.
 
+For an effective-mass-table unit (:class:`~impmob_uq.equipment.effective_mass.EffectiveMassUnit`)
+the residual mass takes up every mass change (effective masses, rigid mass, CG, inertia):
+``m_B = M_rigid - sum_n L_n^T L_n`` per sample over the unit DOFs, with negative eigenvalues set
+to zero (the analogue of the 1-DOF floor). A unit that is not modal (e.g. a measured apparent
+mass) takes no targets; a target a unit kind does not have is refused by :func:`parse_target`.
+
 Each ``(scope, field)`` has one entry in :data:`FIELDS`: whether it takes a mode index, which
 modes it accepts, and the handler that applies a column of sampled values to the batch.
 """
@@ -46,8 +64,10 @@ from typing import Callable
 
 import numpy as np
 
+from ..equipment.effective_mass import EffectiveMassUnit, residual_from_rigid
+from ..equipment.rigid import RIGID_DOFS, rigid_mass_matrix
 from ..errors import InputError
-from ..model import CoupledSystem
+from ..model import CoupledSystem, EquipmentUnit
 
 MODES = ("factor", "value", "offset_db")
 _RE = re.compile(r"^(?:(carrier)|unit:(?P<unit>[^.\[\]]+)|(excitation))\.(?P<field>[a-z_]+)(?:\[(?P<idx>[^\]]*)\])?$")
@@ -83,7 +103,10 @@ class _Batch:
         self.phi = np.broadcast_to(car.mode_shapes, (S,) + car.mode_shapes.shape[-2:]).copy() if with_shapes else None
         self.stiff = np.ones(S)
         self.psd_scale = np.ones(S)
-        self.units = {u.name: u for u in system.units}
+        self.units = {u.name: u for u in system.units if isinstance(u, EquipmentUnit)}  # modal units
+        self.umass_dir = {}  # name -> (S, n, d) factors on the effective mass per direction
+        self.rigid = {}  # name -> {"mass", "cg", "inertia", "scale"} per sample (effective-mass-table units)
+        self.mass_changed = set()  # units whose residual must follow their masses
         self.ufn = {n: np.broadcast_to(u.natural_frequency_hz, (S, u.n_modes)).copy() for n, u in self.units.items()}
         self.uxi = {n: np.broadcast_to(u.damping_ratio, (S, u.n_modes)).copy() for n, u in self.units.items()}
         self.umass = {n: np.ones((S, u.n_modes)) for n, u in self.units.items()}  # factors on effective mass
@@ -177,12 +200,105 @@ def _unit_q(w: _Batch, b: Binding, v):
 
 def _unit_mass(w: _Batch, b: Binding, v):
     n = b.target.unit
+    w.mass_changed.add(n)
     if b.mode == "value":
         meff0 = np.sum(w.units[n].participation**2, axis=-1)
         for i in b.target.modes:
             w.umass[n][:, i] = v / meff0[i]
     else:
         _apply(w.umass[n], b.target.modes, v, "factor")
+
+
+def _dof_column(u, dof: str) -> int:
+    """Column of the unit DOF whose label ends in ``.<dof>`` (or is ``dof``)."""
+    for j, label in enumerate(u.reference_dofs):
+        if str(label).rsplit(".", 1)[-1] == dof:
+            return j
+    raise InputError(f"unit {u.name!r}: no unit DOF along {dof!r}; its DOFs are {list(u.reference_dofs)}")
+
+
+def _unit_mass_dir(dof: str):
+    def handler(w: _Batch, b: Binding, v):
+        n = b.target.unit
+        u = w.units[n]
+        j = _dof_column(u, dof)
+        w.mass_changed.add(n)
+        fac = w.umass_dir.setdefault(n, np.ones((w.S, u.n_modes, u.n_dof)))
+        if b.mode == "value":
+            l0 = np.broadcast_to(u.participation, (w.S, u.n_modes, u.n_dof))
+            for i in b.target.modes:
+                if np.any(l0[:, i, j] == 0):
+                    raise InputError(f"parameter {b.name!r}: mode {i + 1} of unit {n!r} has no participation along "
+                                     f"{dof!r}; a 'value' of its effective mass needs a nonzero L_n,{dof}")
+                fac[:, i, j] = v / l0[:, i, j] ** 2
+        else:
+            for i in b.target.modes:
+                fac[:, i, j] *= v
+    return handler
+
+
+def _rigid_work(w: _Batch, n: str) -> dict:
+    u = w.units[n]
+    if n not in w.rigid:
+        rb = u.rigid_body
+        w.rigid[n] = {"scale": np.ones(w.S),
+                      "mass": None if rb is None else np.full(w.S, rb.mass_kg),
+                      "cg": None if rb is None else np.broadcast_to(rb.cg_m, (w.S, 3)).copy(),
+                      "inertia": None if rb is None else np.broadcast_to(rb.inertia_kg_m2, (w.S, 3, 3)).copy()}
+    w.mass_changed.add(n)
+    return w.rigid[n]
+
+
+def _unit_rigid_mass(w: _Batch, b: Binding, v):
+    n = b.target.unit
+    r = _rigid_work(w, n)
+    u = w.units[n]
+    nominal = u.rigid_body.mass_kg if u.rigid_body is not None else float(u.rigid_mass_full[0, 0])
+    r["scale"] = v / nominal if b.mode == "value" else r["scale"] * v
+
+
+def _unit_cg(axis: int):
+    def handler(w: _Batch, b: Binding, v):
+        n = b.target.unit
+        r = _rigid_work(w, n)
+        if b.mode == "value":
+            r["cg"][:, axis] = v
+        else:
+            ref = w.units[n].reference_m[axis]
+            r["cg"][:, axis] = ref + (r["cg"][:, axis] - ref) * v
+    return handler
+
+
+def _unit_inertia(w: _Batch, b: Binding, v):
+    r = _rigid_work(w, b.target.unit)
+    r["inertia"] *= v[:, None, None]
+
+
+def _unit_inertia_axis(axis: int):
+    def handler(w: _Batch, b: Binding, v):
+        r = _rigid_work(w, b.target.unit)
+        r["inertia"][:, axis, axis] = v if b.mode == "value" else r["inertia"][:, axis, axis] * v
+    return handler
+
+
+def _rigid_sample_matrix(w: _Batch, n: str) -> np.ndarray:
+    """Rigid mass over the unit DOFs per sample (S, d, d), from the sampled mass, CG, inertia."""
+    u = w.units[n]
+    r = w.rigid.get(n)
+    sel = list(u.dof_selection)
+    if r is None:
+        m6 = np.broadcast_to(u.rigid_mass_full, (w.S, 6, 6))
+    elif u.rigid_body is None:
+        m6 = u.rigid_mass_full * r["scale"][:, None, None]
+    else:
+        eig = np.linalg.eigvalsh(r["inertia"])
+        bad = np.flatnonzero(eig[:, 0] <= 0)
+        if bad.size:
+            raise InputError(f"sample {int(bad[0])}: inertia of unit {n!r} not positive definite (smallest eigenvalue "
+                             f"{eig[bad[0], 0]:.6g} kg m^2); check the bounds of its inertia parameters")
+        m6 = rigid_mass_matrix(r["mass"] * r["scale"], r["cg"], r["inertia"] * r["scale"][:, None, None],
+                               u.reference_m)
+    return m6[:, sel][:, :, sel]
 
 
 def _unit_residual_mass(w: _Batch, b: Binding, v):
@@ -218,6 +334,12 @@ FIELDS: dict[tuple[str, str], Field] = {
     ("unit", "q"): Field(True, ("factor", "value"), _unit_q),
     ("unit", "mass"): Field(True, ("factor", "value"), _unit_mass),
     ("unit", "residual_mass"): Field(False, ("factor", "value"), _unit_residual_mass),
+    **{("unit", f"mass_{d}"): Field(True, ("factor", "value"), _unit_mass_dir(d)) for d in RIGID_DOFS},
+    ("unit", "rigid_mass"): Field(False, ("factor", "value"), _unit_rigid_mass),
+    **{("unit", f"cg_{a}"): Field(False, ("factor", "value"), _unit_cg(i)) for i, a in enumerate("xyz")},
+    ("unit", "inertia"): Field(False, ("factor",), _unit_inertia),
+    **{("unit", f"inertia_{a}{a}"): Field(False, ("factor", "value"), _unit_inertia_axis(i))
+       for i, a in enumerate("xyz")},
     ("excitation", "level"): Field(False, ("factor", "value", "offset_db"), _excitation_level),
     ("excitation", "acoustic_level"): Field(False, ("factor", "value", "offset_db"), _acoustic_level),
     ("excitation", "sound_speed"): Field(False, ("factor", "value"), _sound_speed),
@@ -260,6 +382,8 @@ def parse_target(target: str, system: CoupledSystem) -> Target:
     if spec is None:
         known = sorted(f for sc, f in FIELDS if sc == scope)
         raise InputError(f"target {target!r}: field {field!r} unknown for {scope}; expected one of {known}")
+    if scope == "unit":
+        _check_unit_field(target, units[unit], field)
     if not spec.indexed:
         if idx is not None:
             raise InputError(f"target {target!r}: {scope}.{field} takes no mode index")
@@ -273,6 +397,27 @@ def parse_target(target: str, system: CoupledSystem) -> Target:
     if not 1 <= i <= n:
         raise InputError(f"target {target!r}: mode index {i} out of range; expected 1..{n}")
     return Target(scope, field, unit, (i - 1,))
+
+
+#: unit fields that need an effective-mass-table unit (its rigid mass), and those that need its
+#: mass, CG and inertia (not a 6 x 6 matrix)
+_RIGID_FIELDS = ("rigid_mass", "cg_x", "cg_y", "cg_z", "inertia", "inertia_xx", "inertia_yy", "inertia_zz")
+
+
+def _check_unit_field(target: str, u, field: str) -> None:
+    """Refuse a target the unit's kind does not have (naming the kind and what it has)."""
+    if not isinstance(u, EquipmentUnit):
+        raise InputError(f"target {target!r}: unit {u.name!r} is a {type(u).__name__} (no modal data); it takes no "
+                         "parameter targets (fit it to a modal unit to sample it)")
+    if field in _RIGID_FIELDS:
+        if not isinstance(u, EffectiveMassUnit):
+            raise InputError(f"target {target!r}: unit {u.name!r} has no rigid-body data; {field} needs a unit of kind "
+                             "'effective_mass_table' (use unit:NAME.mass or residual_mass)")
+        if field != "rigid_mass" and u.rigid_body is None:
+            raise InputError(f"target {target!r}: unit {u.name!r} gives its rigid mass as a 6 x 6 matrix; {field} "
+                             "needs mass_kg, cg_m and inertia_kg_m2")
+    if field.startswith("mass_"):
+        _dof_column(u, field.removeprefix("mass_"))
 
 
 def check_mode(target: Target, mode: str, label: str = "parameter") -> None:
@@ -337,10 +482,20 @@ def apply_samples(system: CoupledSystem, bindings, values) -> tuple[CoupledSyste
         residual=None if g_res is None else g_res / stiff,
     )
     new_units = []
-    for name, u in work.units.items():
+    for u0 in system.units:
+        name = u0.name
+        if name not in work.units:  # not modal: no targets, unchanged
+            new_units.append(u0)
+            continue
+        u = work.units[name]
         ln = u.participation * np.sqrt(work.umass[name])[..., None]
+        if name in work.umass_dir:
+            ln = ln * np.sqrt(work.umass_dir[name])
         mb = u.residual_mass * work.umb[name][:, None, None]
-        if u.n_dof == 1 and u.total_mass_kg is not None:
+        if isinstance(u, EffectiveMassUnit) and name in work.mass_changed:
+            # the rigid mass is weighed: the residual takes up every change
+            mb = residual_from_rigid(_rigid_sample_matrix(work, name), ln, clip=True) * work.umb[name][:, None, None]
+        elif u.n_dof == 1 and u.total_mass_kg is not None:
             dm = np.sum(u.participation[..., 0] ** 2) - np.sum(ln[..., 0] ** 2, axis=-1)  # (S,)
             mb = np.maximum(mb + dm[:, None, None], 0.0)
         new_units.append(replace(u, natural_frequency_hz=work.ufn[name], damping_ratio=work.uxi[name],
