@@ -228,7 +228,8 @@ def test_panel_deck_gives_the_validated_panel_carrier(tmp_path):
     deck = tmp_path / "panel.inp"
     deck.write_text("\n".join(panel_deck_lines(panel) + interface_spring_lines(nodes, n_elements(panel) + 1)) + "\n")
     iface = [InterfacePoint(label.split(".")[0], position_m=(*xy, 0.0), dofs=("z",)) for label, xy in points.items()]
-    car, rep = build_deck_carrier(deck, iface, 3000.0, directions=("z",), nev=_nev_guess(panel, 3000.0))
+    car, rep = build_deck_carrier(deck, iface, 3000.0, directions=("z",), nev=_nev_guess(panel, 3000.0),
+                                  participation="frequency")
     c0 = ref.carrier
     assert car.dof_labels == c0.dof_labels and rep.nodes == {"EPC-A": nodes["EPC-A.z"], "MPU": nodes["MPU.z"]}
     assert car.damping_model == "hysteretic" and np.all(car.damping == 0.04)  # from *DAMPING, STRUCTURAL
@@ -266,3 +267,41 @@ def test_b31_participation_from_the_steady_state_step(tmp_path):
     with pytest.raises(InputError, match="rotational base directions"):
         build_deck_carrier(tmp_path / "cantilever.inp", [InterfacePoint("TIP", node=65)], 500.0,
                            directions=("z", "ry"), damping=0.01)
+
+
+@pytest.mark.calculix
+@pytest.mark.slow
+@needs_ccx
+def test_participation_factors_agree_with_the_static_gravity_solve(tmp_path):
+    """Oracle K^-1 M r: the static response to unit gravity equals sum_n phi_n L_n / omega_n^2 over
+    all modes. With the steady-state factors (default) the kept-mode sum converges to it as modes
+    are added; CalculiX's *FREQUENCY table moves away (its higher-mode factors are off by up to
+    20 % on this S8R panel, and its kept effective mass comes out 1-2 % of the mass low)."""
+    from impmob_uq.fe.panel import SandwichPanel, panel_deck_lines
+
+    panel = SandwichPanel.from_first_frequency(1.2, 0.9, 26.8, 116.6, 0.02, loss_factor=0.04,
+                                               n_elements_x=12, n_elements_y=9)
+    deck = tmp_path / "panel.inp"
+    deck.write_text("\n".join(panel_deck_lines(panel)) + "\n")
+    pt = [InterfacePoint("A", position_m=(0.5, 0.4, 0.0))]
+    ratio = {}
+    for route in ("auto", "frequency"):
+        for fmax in (3000.0, 6000.0):
+            car, rep = build_deck_carrier(deck, pt, fmax, directions=("z",), participation=route)
+            ratio[route, fmax] = rep.gravity_modal_ratio["z"]
+            if route == "auto" and fmax == 3000.0:
+                kept_ssd = rep.kept_fraction["z"]
+                # Kirchhoff plate: L_mn = 8 sqrt(M) / (pi^2 m n) for odd m, n, else 0: the first three
+                # participating modes are (1,1), (3,1), (1,3); within 0.3 % (measured -0.2..+0.05 %;
+                # the *FREQUENCY table gives -0.7 % and -0.9 % on (3,1) and (1,3))
+                lz = np.abs(car.participation[:, 0])
+                lz = lz[lz > 1e-3 * lz.max()][:3]
+                np.testing.assert_allclose(lz, 8 * np.sqrt(26.8) / np.pi**2 * np.array([1, 1 / 3, 1 / 3]),
+                                           rtol=3e-3)
+            if route == "frequency" and fmax == 3000.0:
+                kept_table = rep.kept_fraction["z"]
+    # measured: auto 1.000089 (3 kHz) -> 1.000017 (6 kHz); table 0.99980 -> 0.99973
+    assert abs(ratio["auto", 6000.0] - 1) < 5e-5
+    assert abs(ratio["auto", 6000.0] - 1) < abs(ratio["auto", 3000.0] - 1) < 2e-4
+    assert abs(ratio["frequency", 6000.0] - 1) > abs(ratio["frequency", 3000.0] - 1)
+    assert kept_ssd - kept_table == pytest.approx(0.0105, abs=0.003)

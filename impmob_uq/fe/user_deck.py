@@ -31,13 +31,16 @@ rest, reported as the residual fraction, is in the truncated modes and on the he
 base moves the carrier in every direction asked (else "zero mass in a base direction"); G is
 symmetric and positive definite.
 
-CalculiX 2.20's ``*FREQUENCY`` participation factors are wrong on elements it runs as C3D8I
-(S4 shells, B31 beams, C3D8I solids: 8.7x the mass of a B31 cantilever, 3x the participation of
-an S4 strip, measured). For such decks the translational participation factors come from one
-modal ``*STEADY STATE DYNAMICS`` step per direction with a unit gravity load at 1 mHz:
-``L_n = q_n (omega_n^2 (1 + j eta) - omega^2)`` from CalculiX's modal factors ``q_n`` (within
-0.3 % of Euler-Bernoulli on the B31 cantilever and the S4 strip); rotational base directions
-are refused there.
+Participation factors. CalculiX 2.20's ``*FREQUENCY`` table is wrong on elements it runs as
+C3D8I (S4 shells, B31 beams, C3D8I solids: 8.7x the mass of a B31 cantilever, 3x the
+participation of an S4 strip, measured), and off by up to 20 % on the higher modes of the S8R
+panel: its modal sum ``sum phi L / omega^2`` moves away from the static gravity solve
+``K^-1 M r`` as modes are added (0.99980 with modes to 3 kHz, 0.99973 to 6 kHz). By default the
+translational factors therefore come from one modal ``*STEADY STATE DYNAMICS`` step per
+direction with a unit gravity load at 1 mHz, ``L_n = q_n (omega_n^2 (1 + j eta) - omega^2)``
+from CalculiX's modal factors ``q_n``: its modal sum converges to the static solve (1.000089,
+1.000017) and it is within 0.3 % of Euler-Bernoulli on the B31 cantilever and the S4 strip.
+Rotational directions use the table (refused on C3D8I decks).
 
 What CalculiX outputs at a node: translations only. Shells and beams are expanded to solids
 internally and neither the ``.dat`` nor the ``.frd`` holds nodal rotations (checked on B31/B32
@@ -513,6 +516,9 @@ class DeckCarrierReport:
     normalization_error : float  max |L^2 - m_eff| / max m_eff (0: mass-normalized shapes)
     compliance_asymmetry : float  max |G - G^T| / max |G| before symmetrizing
     compliance_eigenvalues : (min, max) of G
+    gravity_modal_ratio : dict ``{direction: sum_n phi_n L_n / omega_n^2 over the kept modes, divided by
+        the static response to a unit gravity (K^-1 M r)}`` at the interface DOF that moves most (-> 1
+        from below or above as modes are added: the participation factors agree with the static solve)
     element_types : dict  ``{type: count}``
     notes : list of str
     cpu_s, wall_s : float [s];  ccx_version : str
@@ -535,6 +541,7 @@ class DeckCarrierReport:
     normalization_error: float
     compliance_asymmetry: float
     compliance_eigenvalues: tuple
+    gravity_modal_ratio: dict
     element_types: dict
     notes: list
     cpu_s: float
@@ -555,6 +562,8 @@ class DeckCarrierReport:
                        f"{'kg' if d in _TRANSLATIONS else 'kg m^2'}; effective mass of the kept modes "
                        f"{100 * self.kept_fraction[d]:.2f} %, residual (truncated modes and held DOFs) "
                        f"{100 * self.residual_fraction[d]:.2f} %")
+        for d, r in self.gravity_modal_ratio.items():
+            out.append(f"direction {d}: kept modes give {r:.6f} x the static response to unit gravity at the interface")
         lo, hi = self.compliance_eigenvalues
         out.append(f"static compliance G: {len(self.nodes)} point(s), symmetric to {self.compliance_asymmetry:.1e}, "
                    f"eigenvalues {lo:.4g} .. {hi:.4g} (positive definite)")
@@ -571,7 +580,8 @@ class DeckCarrierReport:
                 "mass_kg": self.mass_kg, "centre_of_gravity_m": list(self.centre_of_gravity_m),
                 "normalization_error": self.normalization_error,
                 "compliance_asymmetry": self.compliance_asymmetry,
-                "compliance_eigenvalues": list(self.compliance_eigenvalues), "element_types": dict(self.element_types),
+                "compliance_eigenvalues": list(self.compliance_eigenvalues),
+                "gravity_modal_ratio": dict(self.gravity_modal_ratio), "element_types": dict(self.element_types),
                 "notes": list(self.notes), "ccx_version": self.ccx_version,
                 "cpu_s": self.cpu_s, "wall_s": self.wall_s}
 
@@ -625,6 +635,26 @@ def _incompatible(model: DeckModel) -> list[str]:
 SSD_FREQUENCY_HZ = 1e-3
 
 
+def _eigen_table(dat_text: str) -> tuple[np.ndarray, np.ndarray]:
+    """Mode numbers and frequencies [Hz] of the first ``EIGENVALUE OUTPUT`` table. The numbers need
+    not start at 1: eigenpairs below the band's lower bound (0 Hz) are computed but not listed."""
+    lines = dat_text.splitlines()
+    for i, ln in enumerate(lines):
+        if "E I G E N V A L U E   O U T P U T" in ln:
+            nums, fs, j = [], [], i + 1
+            while j < len(lines) and not re.match(r"^\s*\d+\s+[-+]?\d", lines[j]):
+                j += 1
+            while j < len(lines):
+                parts = lines[j].split()
+                if len(parts) != 5 or not parts[0].isdigit():
+                    break
+                nums.append(int(parts[0]))
+                fs.append(float(parts[3].replace("D", "E")))
+                j += 1
+            return np.array(nums, dtype=int), np.array(fs)
+    return np.zeros(0, dtype=int), np.zeros(0)
+
+
 def _ssd_factors(dat_text: str) -> list[np.ndarray]:
     """Rows (mode, f, Re q, Im q) of every ``PARTICIPATION FACTORS FOR FREQUENCY`` table."""
     lines = dat_text.splitlines()
@@ -659,16 +689,6 @@ def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: 
         lines += [f"*ELSET, ELSET={_PREFIX}EMASS"] + _id_lines(solid)
     lines += ["*STEP", "*FREQUENCY, STORAGE=YES", f"{int(nev)}, 0., {float(max_frequency_hz):.9g}",
               f"*NODE PRINT, NSET={_PREFIX}NIF", "U", "*END STEP"]
-    for d in ssd_dirs:  # modal load phi^T M r of a unit gravity along d (GRAV skips MASS elements here)
-        e = [0.0, 0.0, 0.0]
-        e[_AXIS[d]] = 1.0
-        f0 = SSD_FREQUENCY_HZ
-        lines += ["*STEP", "*STEADY STATE DYNAMICS", f"{f0:g}, {2 * f0:g}, 2, 1.", "*DLOAD",
-                  f"{_PREFIX}EBODY, GRAV, 1., {e[0]:g}, {e[1]:g}, {e[2]:g}"]
-        if model.point_masses:
-            lines.append("*CLOAD")
-            lines += [f"{node}, {_AXIS[d] + 1}, {m:.12g}" for node, m in model.point_masses]
-        lines.append("*END STEP")
     for k, (label, node, comp) in enumerate(rows):
         lines += ["*STEP", "*STATIC", f"** unit load on {label}", "*CLOAD, OP=NEW", f"{node}, {comp + 1}, 1.",
                   f"*NODE PRINT, NSET={_PREFIX}NIF", "U"]
@@ -682,6 +702,17 @@ def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: 
         lines += ["*STEP", "*STATIC", f"** unit gravity along {d}", "*CLOAD, OP=NEW", f"{last}, 1, 0.",
                   "*DLOAD, OP=NEW", f"{_PREFIX}EBODY, GRAV, 1., {e[0]:g}, {e[1]:g}, {e[2]:g}",
                   f"*NODE PRINT, NSET={_PREFIX}NIF", "U", "*END STEP"]
+    # last: the modal load phi^T M r of a unit gravity along d, from the stored eigenmodes (GRAV
+    # skips MASS elements in steady-state dynamics: their load is a *CLOAD); the loads of the
+    # steps before are replaced (OP=NEW)
+    for d in ssd_dirs:
+        e = [0.0, 0.0, 0.0]
+        e[_AXIS[d]] = 1.0
+        f0 = SSD_FREQUENCY_HZ
+        lines += ["*STEP", "*STEADY STATE DYNAMICS", f"{f0:g}, {2 * f0:g}, 2, 1.", "*DLOAD, OP=NEW",
+                  f"{_PREFIX}EBODY, GRAV, 1., {e[0]:g}, {e[1]:g}, {e[2]:g}", "*CLOAD, OP=NEW", f"{last}, 1, 0."]
+        lines += [f"{node}, {_AXIS[d] + 1}, {m:.12g}" for node, m in model.point_masses]
+        lines.append("*END STEP")
     return "\n".join(lines) + "\n"
 
 
@@ -755,7 +786,8 @@ def _rigid_shapes(model: DeckModel, resolved, directions, ref) -> np.ndarray:
 def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequency_hz: float, *,
                        directions: Sequence[str] = ("x", "y", "z"), base_reference_m=(0.0, 0.0, 0.0),
                        damping=None, damping_model: str | None = None,
-                       connection_springs: bool = True, nev: int | None = None, timeout_s: float = 900.0,
+                       connection_springs: bool = True, nev: int | None = None, participation: str = "auto",
+                       timeout_s: float = 900.0,
                        workdir=None, executable: str | None = None) -> tuple[Carrier, DeckCarrierReport]:
     """Carrier of the user's CalculiX deck at the interface points (module docstring).
 
@@ -779,6 +811,13 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
         A SPRING1 of 1e-3 N/m on interface nodes of shells and beams that have no 1-D element.
     nev : int, optional
         Eigenpairs asked first (default 20), doubled until one lies above the top frequency.
+    participation : {"auto", "frequency", "steady_state"}
+        Where the participation factors come from. ``"auto"``: a modal steady-state step with unit
+        gravity for the translational directions (consistent with the static gravity solve, see
+        the module docstring), CalculiX's ``*FREQUENCY`` table for the rotational ones (refused on
+        decks with elements CalculiX runs as C3D8I). ``"frequency"``: the table for all (as
+        :func:`impmob_uq.fe.carrier.compute_carrier`; refused on C3D8I decks).
+        ``"steady_state"``: the steady-state step, translations only.
     timeout_s : float [s]
         Per ccx run.
     workdir : path, optional
@@ -835,17 +874,25 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
                              + ("no *DAMPING, STRUCTURAL" if not eta else f"several structural loss factors {eta}")
                              + "; expected a modal damping value (and damping_model)")
     damping_model = damping_model or "viscous"
+    if participation not in ("auto", "frequency", "steady_state"):
+        raise InputError(f"participation: {participation!r}; expected 'auto', 'frequency' or 'steady_state'")
     ssd = _incompatible(model)
-    if ssd and any(d not in _TRANSLATIONS for d in dirs):
-        raise InputError(f"directions: {list(dirs)}: rotational base directions need CalculiX's participation factors, "
-                         f"which are wrong on the deck's {ssd} elements (expanded to C3D8I); expected translational "
+    if participation == "frequency" and ssd:
+        raise InputError(f"participation: 'frequency' on a deck with {ssd} elements, where CalculiX's *FREQUENCY "
+                         "participation factors are wrong; expected 'auto' or 'steady_state'")
+    use_ssd = participation != "frequency"
+    rot_dirs = [d for d in dirs if d not in _TRANSLATIONS]
+    if rot_dirs and (ssd or participation == "steady_state"):
+        why = (f"CalculiX's *FREQUENCY participation factors, which are wrong on the deck's {ssd} elements (run as "
+               "C3D8I)" if ssd else "the *FREQUENCY table (participation = 'steady_state' gives translations only)")
+        raise InputError(f"directions: {list(dirs)}: rotational base directions need {why}; expected translational "
                          "directions only, or S8R/S4R shells and B32/B32R/B31R beams")
     eta_ssd = 0.0
-    if ssd and model.structural_damping:
+    if use_ssd and model.structural_damping:
         etas = sorted(set(model.structural_damping))
         if len(etas) > 1:
-            raise InputError(f"deck {model.path.name!r}: {ssd} elements with several structural loss factors {etas}; "
-                             "expected one (the participation factors come from a modal steady-state step)")
+            raise InputError(f"deck {model.path.name!r}: several structural loss factors {etas}; expected one (the "
+                             "participation factors come from a modal steady-state step)")
         eta_ssd = etas[0]
     rows = _dof_rows(resolved)
     labels = [r[0] for r in rows]
@@ -859,51 +906,59 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
     cpu = wall = 0.0
     while True:
         keep = None if workdir is None else Path(workdir)
-        run = run_ccx(_run_deck(model, rows, conn, fmax, nev, gdirs, gdirs if ssd else ()), jobname="carrier", timeout_s=timeout_s,
+        run = run_ccx(_run_deck(model, rows, conn, fmax, nev, gdirs, gdirs if use_ssd else ()), jobname="carrier",
+                      timeout_s=timeout_s,
                       executable=executable, keep_dir=keep)
         cpu += run.cpu_s
         wall += run.wall_s
         dat = parse_dat(run.dat)
-        if not dat.frequency_hz:
+        numbers, f = _eigen_table(run.dat)
+        if numbers.size == 0:
             raise FEError(f"deck {model.path.name!r}: no eigenvalue table in the .dat output (no mode below "
                           f"{fmax:g} Hz?)")
-        n = dat.frequency_hz[0].size
-        if n < nev:
+        n = numbers.size
+        if numbers[-1] < nev:  # at least one computed eigenpair lies above the band
             break
         if nev >= NEV_MAX:
             raise FEError(f"deck {model.path.name!r}: all {nev} eigenpairs lie below {fmax:g} Hz; lower "
                           "max_frequency_hz (modes may be missing)")
         nev = min(2 * nev, NEV_MAX)
-    f = dat.frequency_hz[0]
-    if not dat.participation or dat.participation[0].shape[0] < n or not dat.effective_mass \
-            or dat.effective_mass[0].shape[0] < n:
+    if numbers[0] > 1:
+        notes.append(f"ARPACK returned {int(numbers[0]) - 1} eigenpair(s) below 0 Hz (mechanisms or junk modes of "
+                     "the model); they are not carrier modes and were left out")
+    if not dat.participation or dat.participation[0].shape[0] < numbers[-1] or not dat.effective_mass \
+            or dat.effective_mass[0].shape[0] < numbers[-1]:
         raise FEError(f"deck {model.path.name!r}: participation / effective mass tables missing or short in the .dat")
-    part0 = dat.participation[0][:n]
-    meff0 = dat.effective_mass[0][:n]
+    # the tables list every computed eigenpair in mode-number order (1..nev)
+    part0 = dat.participation[0][numbers - 1]
+    meff0 = dat.effective_mass[0][numbers - 1]
     scale = float(np.max(meff0[:, :3])) if np.max(meff0[:, :3]) > 0 else 1.0
     norm_err = float(np.max(np.abs(part0[:, :3] ** 2 - meff0[:, :3])) / scale)
     if norm_err > 1e-4:
         raise FEError(f"deck {model.path.name!r}: the mode shapes are not mass-normalized (max |L^2 - m_eff| / m_eff "
                       f"= {norm_err:.3g})")
     mass, cg, s_ref = _rigid_body_mass(model, _read_emas(run.dat), ref)
-    if ssd:
+    if use_ssd:
         # L_n = q_n (omega_n^2 (1 + j eta) - omega^2) from the modal factors q_n of a unit gravity load
         tabs = _ssd_factors(run.dat)
-        if len(tabs) != 2 * len(gdirs) or any(tb.shape[0] < n for tb in tabs):
+        if len(tabs) != 2 * len(gdirs) or any(tb.shape[0] < numbers[-1] for tb in tabs):
             raise FEError(f"deck {model.path.name!r}: {len(tabs)} steady-state participation tables; expected "
-                          f"{2 * len(gdirs)} with {n} modes each")
+                          f"{2 * len(gdirs)} with {int(numbers[-1])} modes each")
         part0 = part0.copy()
         w = 2 * np.pi * SSD_FREQUENCY_HZ
         for k, d in enumerate(gdirs):
-            tb = tabs[2 * k][:n]
+            tb = tabs[2 * k][numbers - 1]
+            if not np.array_equal(tb[:, 0].astype(int), numbers):
+                raise FEError(f"deck {model.path.name!r}: the steady-state table does not list the modes 1..nev in order")
             wn2 = (2 * np.pi * f) ** 2
             lc = (tb[:, 2] + 1j * tb[:, 3]) * (wn2 * (1 + 1j * eta_ssd) - w**2)
             if np.max(np.abs(lc.imag)) > 1e-3 * max(np.max(np.abs(lc.real)), 1e-300):
                 raise FEError(f"deck {model.path.name!r}: the steady-state participation factors along {d} are not "
                               "real (non-uniform damping?)")
             part0[:, _AXIS[d]] = lc.real
-        notes.append(f"participation factors from a modal steady-state step with unit gravity (CalculiX's "
-                     f"*FREQUENCY factors are wrong on the deck's {ssd} elements)")
+        notes.append(f"participation factors along {gdirs} from a modal steady-state step with unit gravity"
+                     + (f" (CalculiX's *FREQUENCY factors are wrong on the deck's {ssd} elements)" if ssd else "")
+                     + (f"; along {rot_dirs} from the *FREQUENCY table" if rot_dirs else ""))
     if any(model.point_masses):
         notes.append(f"{len(model.point_masses)} *MASS element(s) counted as point masses (rotary inertia left out "
                      "of the rigid-body inertia)")
@@ -930,10 +985,10 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
         kept[d], resid[d] = k, max(0.0, 1.0 - k)
     # shapes
     modes = dat.mode_displacements[0]
-    missing = [k for k in range(1, n + 1) if k not in modes]
+    missing = [int(k) for k in numbers if k not in modes]
     if missing:
         raise FEError(f"deck {model.path.name!r}: no mode shape printed for modes {missing[:5]} (of {n})")
-    phi = np.array([[modes[k][node][c] for _, node, c in rows] for k in range(1, n + 1)])
+    phi = np.array([[modes[int(k)][node][c] for _, node, c in rows] for k in numbers])
     # compliance
     blocks = dat.static_displacements
     if len(blocks) != len(rows) + len(gdirs):
@@ -948,8 +1003,14 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
         raise FEError(f"deck {model.path.name!r}: static compliance not symmetric (relative asymmetry {asym:.3g})")
     g = 0.5 * (g + g.T)
     nif = sorted({node for _, node, _ in rows})
+    grav_ratio = {}
+    w2 = (2 * np.pi * f) ** 2
     for k, d in enumerate(gdirs):
         u = np.array([blocks[len(rows) + k][node] for node in nif])
+        ud = np.array([blocks[len(rows) + k][node][c] for _, node, c in rows])
+        if np.max(np.abs(ud)) > 1e-9 * gmax * mass:
+            i = int(np.argmax(np.abs(ud)))
+            grav_ratio[d] = float(np.sum(phi[:, i] * cols[dirs.index(d)] / w2) / ud[i])
         if not np.max(np.abs(u)) > 1e-9 * gmax * mass:
             raise InputError(f"directions: {d!r}: the deck {model.path.name!r} has zero mass free to move in this base "
                              f"direction (a unit gravity load along {d} moves no interface node: the boundary holds "
@@ -980,6 +1041,7 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
         distances_m={r.point.name: r.distance_m for r in resolved}, n_modes=int(n), nev=int(nev),
         max_frequency_hz=fmax, top_mode_hz=float(f[-1]), rigid_mass_kg=rigid, kept_fraction=kept,
         residual_fraction=resid, mass_kg=mass, centre_of_gravity_m=tuple(float(v) for v in cg), normalization_error=norm_err, compliance_asymmetry=asym,
-        compliance_eigenvalues=(float(ev[0]), float(ev[-1])), element_types=model.element_types, notes=notes,
+        compliance_eigenvalues=(float(ev[0]), float(ev[-1])), gravity_modal_ratio=grav_ratio,
+        element_types=model.element_types, notes=notes,
         cpu_s=cpu, wall_s=wall, ccx_version=ccx_version(executable))
     return car, report
