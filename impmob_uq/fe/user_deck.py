@@ -96,6 +96,8 @@ _NODES_PER_ELEMENT = {
 }
 #: names the bridge gives its own sets and elements (must not clash with the user's)
 _PREFIX = "IMPMOB_"
+#: bumped when what the builder computes changes (part of the carrier-cache key)
+BUILDER_VERSION = 2
 #: ARPACK eigenpairs asked first; doubled until one lies above the top frequency
 NEV_START = 20
 NEV_MAX = 4000

@@ -91,10 +91,10 @@ def deck_key_parts(deck_path, interface: Sequence, max_frequency_hz: float, *, d
                    damping, damping_model, ccx_version: str, **options) -> dict:
     """Key parts of a carrier built from a CalculiX deck: the content of the deck and of its includes,
     the interface spec, the analysis settings and the ccx version."""
-    from ..fe.user_deck import deck_files_digest
+    from ..fe.user_deck import BUILDER_VERSION, deck_files_digest
 
     return {
-        "builder": "impmob_uq.fe.user_deck.build_deck_carrier",
+        "builder": f"impmob_uq.fe.user_deck.build_deck_carrier/{BUILDER_VERSION}",
         "files": [list(f) for f in deck_files_digest(deck_path)],
         "interface": [p.spec() for p in interface],
         "max_frequency_hz": float(max_frequency_hz),
