@@ -456,3 +456,24 @@ def test_a_study_file_with_a_measured_unit_loads_and_solves(tmp_path):
     g_ref = ref.grms()[ch]
     assert abs(solve(fitted.system, fine).grms()[ch] / g_ref - 1) < 0.01
     assert abs(solve(meas.system, fine).grms()[ch] / g_ref - 1) < 0.01
+
+
+def test_the_acoustic_path_takes_a_measured_unit():
+    """A diffuse field on a plate carrier: the measured unit from the exact FRF gives the modal unit's
+    PSDs (study grid on the measured points: 1e-10)."""
+    from impmob_uq.carriers.plate import SimplySupportedPlate
+    from impmob_uq.model import Source
+    from impmob_uq.physics.acoustic import AcousticField, SplTable
+
+    plate = SimplySupportedPlate.from_first_frequency(1.2, 0.9, 26.8, 116.6)
+    car = plate.carrier([(0.4, 0.3)], ["BOX.z"], max_frequency_hz=3000.0, damping=0.03, n_terms=100,
+                        surface_grid=(12, 9))
+    third = [20, 25, 31.5, 40, 50, 63, 80, 100, 125, 160, 200, 250, 315, 400, 500, 630, 800, 1000, 1250, 1600, 2000]
+    src = Source("acoustic", "surface", SplTable(third, [130.0] * 21, "third_octave"), field=AcousticField())
+    f = np.geomspace(20.0, 2000.0, 300)
+    modal = modal_unit("BOX.z")
+    meas = MeasuredUnit("BOX", ("BOX.z",), f, exact(f, modal))
+    a = solve(CoupledSystem(car, (modal,), Excitation((src,))), f, include_modal=False)
+    b = solve(CoupledSystem(car, (meas,), Excitation((src,))), f, include_modal=False)
+    assert a.channels.names == b.channels.names
+    assert np.max(np.abs(b.psd - a.psd) / np.abs(a.psd).max(axis=0)) < 1e-10
