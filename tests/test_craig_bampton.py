@@ -391,3 +391,39 @@ def test_study_file_craig_bampton_op4_with_its_punch_file(tmp_path):
     _, problems = _read_cb({"kind": "craig_bampton", "file": "cb_box.npz", "interface_dofs": ["d6", "d7", "d14"]})
     assert any("missing; give one of ['q', 'damping']" in p for p in problems), problems
     assert any(p.startswith("units[0].interface_dofs:") and "3 labels for 4 boundary DOFs" in p for p in problems)
+
+
+def test_a_study_file_with_a_craig_bampton_unit_loads_and_solves(tmp_path):
+    """tests/data/study_table.toml with its two units replaced by the shipped cb_box.npz bridging the
+    carrier points A and B on their z DOFs (the box's rotations held to the base motion): the unit is
+    the model's z sub-block with its 2 x 2 boundary stiffness, and the solve gives the same PSDs as the
+    unit built by hand from the same file."""
+    import shutil
+    from dataclasses import replace
+
+    from impmob_uq.io.equipment_files_cb import read_craig_bampton_npz
+    from impmob_uq.study.config import load_study
+
+    data = Path(__file__).resolve().parent / "data"
+    for f in ("study_table_modes.csv", "study_table_compliance.csv", "study_input_psd.csv"):
+        shutil.copy(data / f, tmp_path / f)
+    shutil.copy(EQUIPMENT / "cb_box.npz", tmp_path / "cb_box.npz")
+    text = (data / "study_table.toml").read_text()
+    start, end = text.index("[[units]]"), text.index("[excitation]")
+    units = ('[[units]]\nname = "BOX"\nkind = "craig_bampton"\nfile = "cb_box.npz"\nq = 20\ndofs = ["z"]\n'
+             '[[units.points]]\nboundary = "A"\npoint = "A"\n[[units.points]]\nboundary = "B"\npoint = "B"\n\n')
+    text = text[:start] + units + text[end:]
+    text = text.replace('target = "unit:*.frequency[*]"', 'target = "unit:BOX.frequency[*]"')
+    (tmp_path / "cb.toml").write_text(text)
+    study = load_study(tmp_path / "cb.toml")
+    (unit,) = study.system.units
+    assert unit.interface_dofs == ("A.z", "B.z") and unit.boundary_stiffness.shape == (2, 2) and unit.n_modes == 8
+    assert {f"BOX.f{i}" for i in range(1, 9)} <= set(study.space.names)
+    cb = read_craig_bampton_npz(EQUIPMENT / "cb_box.npz")
+    z = [0, 2]  # A.z, B.z
+    sub = CraigBamptonModel(("A.z", "B.z"), cb.boundary_mass[np.ix_(z, z)], cb.coupling_mass[z],
+                            cb.modal_frequency_hz, cb.boundary_stiffness[np.ix_(z, z)])
+    by_hand = sub.to_unit("BOX", ("A.z", "B.z"), damping_ratio=0.5 / 20)
+    a = solve(study.system, study.f_hz)
+    b = solve(replace(study.system, units=(by_hand,)), study.f_hz)
+    assert np.array_equal(a.psd, b.psd)

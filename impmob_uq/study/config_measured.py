@@ -178,6 +178,10 @@ def _read_cb_model(t):
         fmt = "csv"
     else:
         path = t.file("file", what="Craig-Bampton file")
+        if path is not None and path.suffix.lower() == ".csv" and not t.has("format"):
+            t.add("file", f"{path.name!r}: a CSV delivery is two labelled matrices; give mass_file and "
+                  "stiffness_file instead of file")
+            return None
         fmt = _format(t, path, CRAIG_BAMPTON_FORMATS, {"op4": "op4", "npz": "npz"})
         if fmt == "csv":
             t.add("format", "'csv' needs mass_file and stiffness_file (one labelled matrix each)")
@@ -229,7 +233,6 @@ def read_craig_bampton_unit(t, name: str | None, plate: bool):
     if got is None:
         if how is not None:  # still read the mapping keys, for their own problems
             t.string_list("interface_dofs") if how == "interface_dofs" else t.tables("points", _POINT_KEYS)
-        _damping(t, 1, required=False)
         return None
     cb, _geom = got
     xi = _damping(t, cb.n_modes)
