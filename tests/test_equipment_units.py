@@ -48,7 +48,7 @@ def _unit_a():
 # ------------------------------------------------------------------------- T = I
 def test_identity_attachment_equals_the_plain_solve():
     # oracle 2: a unit with attachment T = I (the saddle-point form, F and q unknowns) has the
-    # solution of (I + M~ A_c) H_F = M~ A0: equal to 1e-12 relative (measured ~1e-15)
+    # solution of (I + M~ A_c) H_F = M~ A0: equal to 1e-12 relative (measured 8e-15)
     car, *_ = _beam([4, 10, 11, 18], ["n3.z", "n6.z", "n6.ry", "tip.z"])
     ub = _unit_b()
     ub_t = replace(ub, attachment=np.eye(2), reference_dofs=("B.z", "B.ry"))
@@ -136,7 +136,8 @@ def _two_foot_case():
 def test_two_foot_unit_on_a_beam_equals_the_direct_solve():
     # oracle 1 (beam): a rigid-based unit on two feet and a 1-DOF unit, complete modal base (20
     # modes): interface accelerations, foot forces, reference motion and resultant, modal masses
-    # equal the assembled system solved directly to 1e-9 (measured ~1e-12)
+    # equal the assembled system solved directly to 1e-9 (measured 4e-10: the beam's eigen-data
+    # rounding, as in tests/test_solver.py)
     car, units, (K, M, C, r, dofs, asm) = _two_foot_case()
     res = solve(CoupledSystem(car, units, Excitation.base(FlatSpectrum())), F_HZ, keep_transfer=True)
     ref = direct_solve_units(K, M, C, r, asm, F_HZ)
@@ -183,7 +184,7 @@ def test_rank_deficient_attachment_is_refused():
 
 def test_unit_without_modes_and_boundary_stiffness():
     # a unit with no modes is its residual (rigid) mass: 2 kg on the tip == the tip with 2 kg
-    # more mass (numpy path, no modal channels), to 1e-9
+    # more mass (numpy path, no modal channels), to 1e-9 (measured 5e-10)
     car, K, M, C, r = _beam([18], ["tip.z"])
     rigid = EquipmentUnit(name="R", interface_dofs=("tip.z",), natural_frequency_hz=np.zeros(0), damping_ratio=0.0,
                           participation=np.zeros((0, 1)), residual_mass=[[2.0]])
@@ -198,7 +199,7 @@ def test_boundary_stiffness_unit_equals_the_direct_solve():
     # a Craig-Bampton-like unit on two boundary DOFs joined by a spring (K_bb = k [[1, -1], [-1, 1]],
     # free-free: a rigid translation stores no energy) with one fixed-interface mode: the apparent
     # mass m_B + L^T L T_n - K_bb / omega^2 (checked against the formula at 3 frequencies to
-    # 1e-14), and the coupled solve against the assembled beam + unit to 1e-9
+    # 1e-14), and the coupled solve against the assembled beam + unit to 1e-9 (measured 4e-10)
     car, K, M, C, r = _beam([10, 18], ["n6.z", "tip.z"])
     kbb = 4.0e3 * np.array([[1.0, -1.0], [-1.0, 1.0]])
     L, mb = np.array([[0.3, 0.2]]), np.array([[0.5, 0.0], [0.0, 0.2]])

@@ -143,7 +143,7 @@ def test_six_dof_unit_and_four_foot_unit_equal_the_assembled_frame(grid):
     # oracle 1: unit A on the six DOFs of node 6, unit B on x, y, z of four feet, base input along
     # x, y and z (3 uncorrelated sources), complete modal base (96 modes): every interface
     # acceleration and force, B's reference motion and resultant, and the rms, equal the
-    # assembled physical model solved directly to 1e-9 (measured ~1e-11)
+    # assembled physical model solved directly to 1e-9 (measured 2e-11)
     K, M, X, dof, r = grid
     box_a, box_b = _boxes(X)
     feet = [7, 8, 13, 12]
@@ -190,7 +190,7 @@ def test_six_dof_unit_and_four_foot_unit_equal_the_assembled_frame(grid):
 def test_four_z_feet_unit_equals_the_assembled_frame(grid):
     # oracle 1, plate case: unit C on four z-only feet (nodes 6, 8, 13, 11), unit DOFs z, rx, ry
     # (x, y, rz held), base input along z: interface accelerations, foot forces and the reference
-    # motion equal the assembled model (box DOFs reduced to z, rx, ry) to 1e-9; the modal channel
+    # motion equal the assembled model (box DOFs reduced to z, rx, ry) to 1e-9 (measured 2e-11); the modal channel
     # of each oscillator times |L_n| / sqrt(m_n) is the internal mass's absolute acceleration
     K, M, X, dof, r = grid
     feet = [6, 8, 13, 11]
