@@ -7,7 +7,7 @@ interface points (by node number, node set or coordinates), appends the steps it
 ``ccx`` once:
 
 * ``*FREQUENCY, STORAGE=YES`` with ``nev, 0, max_frequency_hz``: CalculiX's eigenvectors are
-  mass-normalized (Eq. 8); the run is repeated with twice ``nev`` until at least one computed
+  mass-normalized (Eq. 8); the run is repeated with more eigenpairs until at least one computed
   eigenpair lies above the top frequency (so no mode of the band is missing);
 * one ``*STATIC`` step per interface DOF with a unit load (``*CLOAD, OP=NEW``, so loads do not
   accumulate): the static compliance G of Eq. (20) column by column.
@@ -98,7 +98,7 @@ _NODES_PER_ELEMENT = {
 _PREFIX = "IMPMOB_"
 #: bumped when what the builder computes changes (part of the carrier-cache key)
 BUILDER_VERSION = 2
-#: ARPACK eigenpairs asked first; doubled until one lies above the top frequency
+#: ARPACK eigenpairs asked first (more while all lie inside the band)
 NEV_START = 20
 NEV_MAX = 4000
 
@@ -812,7 +812,8 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
     connection_springs : bool
         A SPRING1 of 1e-3 N/m on interface nodes of shells and beams that have no 1-D element.
     nev : int, optional
-        Eigenpairs asked first (default 20), doubled until one lies above the top frequency.
+        Eigenpairs asked first (default 20); while all lie inside the band the run is repeated with
+        the count extrapolated to the top frequency.
     participation : {"auto", "frequency", "steady_state"}
         Where the participation factors come from. ``"auto"``: a modal steady-state step with unit
         gravity for the translational directions (consistent with the static gravity solve, see
@@ -924,7 +925,9 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
         if nev >= NEV_MAX:
             raise FEError(f"deck {model.path.name!r}: all {nev} eigenpairs lie below {fmax:g} Hz; lower "
                           "max_frequency_hz (modes may be missing)")
-        nev = min(2 * nev, NEV_MAX)
+        # every eigenpair inside the band: extrapolate the mode count to the top frequency (linear in
+        # f, as for plates; 1.3x margin), at least 10 more
+        nev = min(NEV_MAX, max(nev + 10, int(math.ceil(1.3 * numbers.size * fmax / max(f[-1], 1e-9))) + 6))
     if numbers[0] > 1:
         notes.append(f"ARPACK returned {int(numbers[0]) - 1} eigenpair(s) below 0 Hz (mechanisms or junk modes of "
                      "the model); they are not carrier modes and were left out")
