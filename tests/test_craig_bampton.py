@@ -378,10 +378,17 @@ def test_study_file_craig_bampton_op4_with_its_punch_file(tmp_path):
     unit = b.build(None)
     assert unit.damping_ratio == pytest.approx(np.full(39, 0.02))
     # problems: a missing point, the wrong matrix name, keys of another format, no damping
+    assert any("K_bb projected off the rigid-body motions" in n for n in b.notes)
     _, problems = _read_cb({"kind": "craig_bampton", "file": OP4.name, "punch_file": PCH.name, "q": 25,
+                            "blank_cd": "cp",
                             "points": [{"boundary": g, "point": f"SE.p{i}"} for i, g in enumerate(grids[:-1])]},
                            base=tmp_path)
     assert any(p.startswith("units[0].points:") and "['20110038'] have no" in p for p in problems), problems
+    # Nastran's rule for the blank CD fields: the rigid-body check refuses the frames, naming blank_cd
+    _, problems = _read_cb({"kind": "craig_bampton", "file": OP4.name, "punch_file": PCH.name, "q": 25,
+                            "points": [{"boundary": g, "point": f"SE.p{i}"} for i, g in enumerate(grids)]},
+                           base=tmp_path)
+    assert any(p.startswith("units[0].punch_file:") and "try blank_cd = 'cp'" in p for p in problems), problems
     _, problems = _read_cb({"kind": "craig_bampton", "file": OP4.name, "n_boundary": 66, "stiffness_matrix": "KXX",
                             "q": 25, "interface_dofs": ["a"]}, base=tmp_path)
     assert any(p.startswith("units[0].file:") and "no matrix named ['KXX']" in p for p in problems), problems
@@ -427,3 +434,31 @@ def test_a_study_file_with_a_craig_bampton_unit_loads_and_solves(tmp_path):
     a = solve(study.system, study.f_hz)
     b = solve(replace(study.system, units=(by_hand,)), study.f_hz)
     assert np.array_equal(a.psd, b.psd)
+
+
+def test_real_op4_rigid_motion_carries_the_rigid_mass_at_low_frequency(delivery):
+    """A rigid z translation of the boundary: K_bb does not resist it, so r^T M~ r -> the z rigid mass of
+    the check, 20.118 kg, as omega -> 0. The single-precision K_bb leaves K_bb Phi_r at 2.7e-8 of its
+    size, which -K_bb / omega^2 turns into a spurious mass growing as 1 / omega^2: +0.045 kg at 1 Hz,
+    +4.5 kg (22 %) at 0.1 Hz. Projected off the rigid motions (K_bb changes by 5e-9 of its largest
+    entry) the 0.1 Hz value is the rigid mass to 1e-7 and the 20 Hz value unchanged to 1e-5."""
+    cb, geom = delivery
+    phi = geom.rigid_body_modes(cb.boundary_dofs, geom.centroid)
+    mz = cb.rigid_body_check(phi).rigid_mass[2, 2]
+    assert mz == pytest.approx(20.118, abs=1e-3)
+    r = phi[:, 2]
+    omega = 2 * np.pi * np.array([0.1, 1.0, 20.0])
+    raw = np.real(np.einsum("i,fij,j->f", r, cb.apparent_mass_matrix(omega, 0.02), r))
+    proj = cb.project_rigid_body_modes(phi)
+    assert "K_bb projected off the rigid-body motions" in proj.notes[-1]
+    assert np.max(np.abs(proj.boundary_stiffness @ phi)) < 1e-12 * np.max(np.abs(proj.boundary_stiffness))
+    fixed = np.real(np.einsum("i,fij,j->f", r, proj.apparent_mass_matrix(omega, 0.02), r))
+    assert raw[0] / mz - 1 > 0.1  # observed 0.223
+    assert fixed[0] == pytest.approx(mz, rel=1e-7)  # observed 2.4e-8 (the modes' (0.1/365)^2)
+    assert fixed[2] == pytest.approx(raw[2], rel=1e-5)
+    # with the wrong frames (blank CD as basic) the projection is refused: K_bb Phi_r is 0.9 %, not rounding
+    from impmob_uq.io.equipment_files_cb import read_craig_bampton_op4
+
+    bad, g = read_craig_bampton_op4(OP4, punch=PCH)
+    with pytest.raises(InputError, match=r"does not annihilate the rigid-body motions .*try blank_cd = 'cp'"):
+        bad.project_rigid_body_modes(g.rigid_body_modes(bad.boundary_dofs, g.centroid))

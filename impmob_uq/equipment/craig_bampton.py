@@ -47,6 +47,8 @@ STRUCTURE_TOLERANCE = 1e-5
 #: negative eigenvalues of M_bb - M_bq M_qb or K_bb down to this times the largest are rounding
 #: (single-precision OP4 files give about 1e-8); they are clipped to zero in the unit
 PSD_ROUNDING = 1e-6
+#: K_bb Phi_r above this (relative, RigidBodyCheck.stiffness_residual) is not rounding
+RIGID_TOLERANCE = 1e-5
 
 
 def _matrix(name, value, shape=None):
@@ -335,6 +337,34 @@ class CraigBamptonModel:
         resid = phi.T @ self.residual_mass @ phi
         ev = np.linalg.eigvalsh(0.5 * (resid + resid.T))
         return RigidBodyCheck(kres, mr, m, iso, c, j_cg, meff, frac, resid, float(ev.min() / max(ev.max(), 1e-300)))
+
+    def project_rigid_body_modes(self, phi_r) -> "CraigBamptonModel":
+        """The model with K_bb replaced by P K_bb P, P = I - Phi_r Phi_r^+ (the orthogonal projector off
+        the rigid motions ``phi_r`` (b, 6)), so that K_bb Phi_r = 0 exactly. A single-precision
+        delivery leaves K_bb Phi_r at its rounding (1e-8 of K), which the -K_bb / omega^2 term of
+        the apparent mass turns into a spurious mass growing as 1 / omega^2 (0.2 % of the rigid
+        mass at 1 Hz for tests/data/nastran/cb_se_n11); the projection removes it and changes K_bb
+        by that rounding only (the note states by how much). Refused when K_bb Phi_r is not
+        rounding (:data:`RIGID_TOLERANCE`): the frames or the geometry are wrong."""
+        phi = _matrix("project_rigid_body_modes phi_r", phi_r, (self.n_boundary, 6))
+        if self.boundary_stiffness is None:
+            return self
+        chk = self.rigid_body_check(phi)
+        if chk.stiffness_residual > RIGID_TOLERANCE:
+            raise InputError(f"Craig-Bampton model {self.source}: K_bb does not annihilate the rigid-body motions of "
+                             f"the boundary (max |K_bb Phi_r| = {chk.stiffness_residual:.3g} of max |K_bb| max |Phi_r|, "
+                             f"expected rounding below {RIGID_TOLERANCE:g}); the boundary frames or positions do not "
+                             "belong to the matrices (for a Nastran punch file, try blank_cd = 'cp'), or the model is "
+                             "not free at its boundary")
+        p = np.eye(self.n_boundary) - phi @ np.linalg.pinv(phi)
+        k = p @ self.boundary_stiffness @ p
+        k = 0.5 * (k + k.T)
+        change = float(np.max(np.abs(k - self.boundary_stiffness)) / np.max(np.abs(self.boundary_stiffness)))
+        from dataclasses import replace
+
+        return replace(self, boundary_stiffness=k, notes=self.notes + (
+            f"K_bb projected off the rigid-body motions (K_bb Phi_r was {chk.stiffness_residual:.2g}; K_bb changed by "
+            f"{change:.2g} of its largest entry)",))
 
     # ------------------------------------------------------------------ units
     def to_unit(self, name: str, interface_dofs: Sequence[str] | None = None, *, damping_ratio=0.02,

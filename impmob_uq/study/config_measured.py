@@ -234,7 +234,13 @@ def read_craig_bampton_unit(t, name: str | None, plate: bool):
         if how is not None:  # still read the mapping keys, for their own problems
             t.string_list("interface_dofs") if how == "interface_dofs" else t.tables("points", _POINT_KEYS)
         return None
-    cb, _geom = got
+    cb, geom = got
+    if geom is not None:  # the rigid-body check of a Nastran delivery, and K_bb exactly off the rigid motions
+        try:
+            cb = cb.project_rigid_body_modes(geom.rigid_body_modes(cb.boundary_dofs, geom.centroid))
+        except InputError as exc:
+            t.add("punch_file", str(exc))
+            return None
     xi = _damping(t, cb.n_modes)
     keep = list(range(cb.n_boundary))
     if dofs_filter is not None:
