@@ -270,3 +270,25 @@ def test_nastran_op2_kind_is_wired(tmp_path):
     probs = validate_study(path)
     assert any(p.startswith("carrier.deck: Nastran OP2 file 'run.op2' not found") for p in probs), probs
     assert any(p.startswith("carrier.interface[0]: an OP2 carrier takes its interface points by node") for p in probs)
+
+
+@pytest.mark.calculix
+@needs_ccx
+def test_cached_carrier_is_used_on_a_machine_without_ccx(tmp_path, monkeypatch):
+    from impmob_uq.errors import FEError
+    from impmob_uq.fe import calculix
+    from impmob_uq.fe.user_deck import InterfacePoint
+
+    pts = [InterfacePoint("TIP", node=65)]
+    kw = dict(directions=("z",), damping=0.01, cache_dir=tmp_path)
+    c1, _, _ = cached_deck_carrier(DATA / "cantilever.inp", pts, 500.0, **kw)
+
+    def missing(*a, **k):
+        raise FEError("CalculiX 'ccx' was not found on PATH")
+
+    monkeypatch.setattr(calculix, "ccx_version", missing)
+    c2, _, hit = cached_deck_carrier(DATA / "cantilever.inp", pts, 500.0, **kw)
+    assert hit
+    np.testing.assert_array_equal(c2.mode_shapes, c1.mode_shapes)
+    with pytest.raises(FEError, match="not found"):  # other settings: nothing cached, ccx needed
+        cached_deck_carrier(DATA / "cantilever.inp", pts, 400.0, **kw)

@@ -7,7 +7,8 @@ is the SHA-256 of a canonical JSON of the key parts: the content hash of the dec
 ``*INCLUDE`` (so an edited include rebuilds), the interface spec, the top frequency, the base
 directions and reference point, the damping, the ccx version and the cache format. The file's
 metadata repeats the full key; a file whose key does not match is rebuilt. A UQ run therefore
-never reruns FE once the carrier is built: the study loader finds the file and reads it.
+never reruns FE once the carrier is built: the study loader finds the file and reads it. On a
+machine without ccx, a cached carrier whose key parts match but for the ccx version is used.
 
 Files are written atomically (temporary file + rename), so an interrupted build leaves no
 half-written carrier behind.
@@ -22,7 +23,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import FEError, InputError
 from ..model import Carrier
 from .carrier_file import read_carrier, write_carrier
 
@@ -44,9 +45,12 @@ def cache_key(parts: dict) -> str:
     return hashlib.sha256(_canonical({"format": CACHE_FORMAT, **parts}).encode()).hexdigest()
 
 
+def _safe_stem(stem: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in str(stem)) or "carrier"
+
+
 def cache_path(cache_dir, stem: str, key: str) -> Path:
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in str(stem)) or "carrier"
-    return Path(cache_dir) / f"{safe}-{key[:16]}.json"
+    return Path(cache_dir) / f"{_safe_stem(stem)}-{key[:16]}.json"
 
 
 def cached_carrier(cache_dir, stem: str, parts: dict, build: Callable[[], tuple[Carrier, dict]], *,
@@ -87,6 +91,22 @@ def cached_carrier(cache_dir, stem: str, parts: dict, build: Callable[[], tuple[
     return carrier, {**meta, "cache_path": str(path)}, False
 
 
+def _match_without_version(cache_dir, stem: str, parts: dict):
+    """A cached carrier whose key parts equal ``parts`` but for the ccx version, or None."""
+    want = {k: v for k, v in parts.items() if k != "ccx_version"}
+    for path in sorted(Path(cache_dir).glob(f"{_safe_stem(stem)}-*.json")):
+        try:
+            carrier, meta = read_carrier(path)
+        except InputError:
+            continue
+        got = meta.get("cache_key_parts")
+        if isinstance(got, dict) and meta.get("cache_key") == cache_key(got) \
+                and json.loads(_canonical({k: v for k, v in got.items() if k != "ccx_version"})) \
+                == json.loads(_canonical(want)):
+            return carrier, {**meta, "cache_path": str(path)}, True
+    return None
+
+
 def deck_key_parts(deck_path, interface: Sequence, max_frequency_hz: float, *, directions, base_reference_m,
                    damping, damping_model, ccx_version: str, **options) -> dict:
     """Key parts of a carrier built from a CalculiX deck: the content of the deck and of its includes,
@@ -125,7 +145,17 @@ def cached_deck_carrier(deck_path, interface: Sequence, max_frequency_hz: float,
     if not deck_path.is_file():
         raise InputError(f"deck {str(deck_path)!r}: not found; expected a CalculiX .inp file")
     cache_dir = Path(cache_dir) if cache_dir is not None else deck_path.resolve().parent / DEFAULT_CACHE_DIR
-    version = ccx_version(executable)
+    try:
+        version = ccx_version(executable)
+    except FEError:
+        # no ccx here (e.g. a compute node): a carrier built elsewhere from the same inputs will do
+        parts = deck_key_parts(deck_path, interface, max_frequency_hz, directions=directions,
+                               base_reference_m=base_reference_m, damping=damping, damping_model=damping_model,
+                               ccx_version=None, **options)
+        found = _match_without_version(cache_dir, deck_path.stem, parts) if not rebuild else None
+        if found is None:
+            raise
+        return found
     parts = deck_key_parts(deck_path, interface, max_frequency_hz, directions=directions,
                            base_reference_m=base_reference_m, damping=damping, damping_model=damping_model,
                            ccx_version=version, **options)
