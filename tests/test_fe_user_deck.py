@@ -305,3 +305,22 @@ def test_participation_factors_agree_with_the_static_gravity_solve(tmp_path):
     assert abs(ratio["auto", 6000.0] - 1) < abs(ratio["auto", 3000.0] - 1) < 2e-4
     assert abs(ratio["frequency", 6000.0] - 1) > abs(ratio["frequency", 3000.0] - 1)
     assert kept_ssd - kept_table == pytest.approx(0.0105, abs=0.003)
+
+
+@pytest.mark.calculix
+@needs_ccx
+def test_materials_with_different_structural_damping_fall_back_to_the_table(tmp_path):
+    # a modal steady-state step sees non-proportional damping: the one-mode formula for L_n does
+    # not hold, so the *FREQUENCY table is used (with a note); B32 beams: the table is right here
+    text = BEAM.read_text().replace("cantilever_mesh.inp", str(DATA / "cantilever_mesh.inp"))
+    text = text.replace("*DENSITY\n7800.", "*DENSITY\n7800.\n*DAMPING, STRUCTURAL=0.02")
+    text += "*MATERIAL, NAME=OTHER\n*ELASTIC\n7e10, 0.3\n*DENSITY\n2700.\n"
+    deck = tmp_path / "two_materials.inp"
+    deck.write_text(text)
+    car, rep = build_deck_carrier(deck, [InterfacePoint("TIP", node=65)], 500.0, directions=("z",), damping=0.01)
+    assert any("*FREQUENCY table" in n for n in rep.notes)
+    lz = car.participation[:, 0]
+    np.testing.assert_allclose(lz[np.abs(lz) > 1e-3] ** 2 / MASS, MEFF_FRACTION[:3], rtol=0.015)
+    with pytest.raises(InputError, match="different structural loss factors"):
+        build_deck_carrier(deck, [InterfacePoint("TIP", node=65)], 500.0, directions=("z",), damping=0.01,
+                           participation="steady_state")

@@ -893,10 +893,19 @@ def build_deck_carrier(deck_path, interface: Sequence[InterfacePoint], max_frequ
     eta_ssd = 0.0
     if use_ssd and model.structural_damping:
         etas = sorted(set(model.structural_damping))
-        if len(etas) > 1:
-            raise InputError(f"deck {model.path.name!r}: several structural loss factors {etas}; expected one (the "
-                             "participation factors come from a modal steady-state step)")
-        eta_ssd = etas[0]
+        if len(etas) > 1 or len(model.structural_damping) < model.n_materials:
+            # the steady-state step would see non-proportional damping: its modal factors do not
+            # give L_n by the one-mode formula
+            if ssd or participation == "steady_state":
+                raise InputError(f"deck {model.path.name!r}: materials with different structural loss factors "
+                                 f"{etas}; expected one for all (the participation factors come from a modal "
+                                 "steady-state step)")
+            use_ssd = False
+            notes.append(f"participation factors from CalculiX's *FREQUENCY table: the materials' structural loss "
+                         f"factors differ ({etas}), so the steady-state step cannot give them (the table is off by "
+                         "up to 20 % on higher modes of S8R shells, see impmob_uq.fe.user_deck)")
+        else:
+            eta_ssd = etas[0]
     rows = _dof_rows(resolved)
     labels = [r[0] for r in rows]
     gdirs = [d for d in dirs if d in _TRANSLATIONS]
