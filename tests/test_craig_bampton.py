@@ -11,21 +11,18 @@ difference is 2.6e-10 to 5e-10 of the largest response (at 2 % damping, 0.7e-9 t
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from models import beam_carrier
 
 from impmob_uq.equipment.craig_bampton import CraigBamptonModel, craig_bampton_reduce, rigid_body_modes
 from impmob_uq.errors import InputError
-from impmob_uq.model import CoupledSystem, EquipmentUnit, Excitation
+from impmob_uq.model import CoupledSystem, Excitation
 from impmob_uq.solver import solve
 from impmob_uq.spectra import FlatSpectrum
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from models import beam_carrier  # noqa: E402
 
 NASTRAN = Path(__file__).resolve().parent / "data" / "nastran" / "cb_se_n11"
 OP4, PCH, ASM = NASTRAN / "se_test_n11.op4", NASTRAN / "se_test_n11.pch", NASTRAN / "se_test_n11.asm"

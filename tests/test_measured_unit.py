@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from models import beam_carrier
 
 from impmob_uq.equipment.measured import FrfMatrix, MeasuredUnit, interpolate_log_frequency
 from impmob_uq.errors import InputError
@@ -18,9 +19,6 @@ from impmob_uq.model import CoupledSystem, EquipmentUnit, Excitation
 from impmob_uq.physics.impedance import apparent_mass
 from impmob_uq.solver import solve
 from impmob_uq.spectra import FlatSpectrum
-
-sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from models import beam_carrier  # noqa: E402
 
 FN = np.array([120.0, 310.0, 780.0])  # Hz
 MEFF = np.array([4.0, 2.0, 1.0])  # kg
@@ -206,10 +204,10 @@ def test_uff_accelerance_and_signed_directions(tmp_path):
 
 
 def _uff_sets(tmp_path, name, sets):
-    import pyuff
-
     import gc
     import warnings
+
+    import pyuff
 
     path = tmp_path / name
     with warnings.catch_warnings():  # pyuff 2.5 leaves its binary-mode file handles to the collector
@@ -414,7 +412,7 @@ def test_a_batched_carrier_with_a_measured_unit_equals_the_loop():
 def test_the_fit_of_a_unit_on_two_feet_keeps_its_attachment():
     from impmob_uq.equipment.modal_fit import fit_measured_unit
 
-    modal, meas, f = _two_foot()
+    _modal, meas, _f = _two_foot()
     fit = fit_measured_unit(meas, n_modes=3)
     u = fit.unit
     assert u.interface_dofs == ("d6", "d14") and u.reference_dofs == ("U.z", "U.ry")
@@ -428,9 +426,10 @@ def test_a_study_file_with_a_measured_unit_loads_and_solves(tmp_path):
     make_equipment_data.py: 8.5 kg, modes 120/310/780 Hz, 1 % noise): as measured it is not sampled; with
     fit = true its three fitted modes are UQ parameters. On a fine grid (3000 points) the interface rms of
     the measured unit is within 1 % of the exact modal unit's (observed 0.48 %: the noise averages out),
-    the fitted unit's to 3e-6 (observed; the fit averages the noise). (On the fixture's own 100-point grid the measured unit is 12 %
-    off: the noise at the few points near the coupled resonance is amplified by |S| ~ Q, see the
-    noise-bound test above, and does not average out; the exact FRF as measured data gives 5e-7 there.)"""
+    the fitted unit's too (observed 3e-6: the fit averages the noise). (On the fixture's own 100-point
+    grid the measured unit is 12 % off: the noise at the few points near the coupled resonance is
+    amplified by |S| ~ Q, see the noise-bound test above, and does not average out; the exact FRF as
+    measured data gives 5e-7 there.)"""
     import shutil
     from dataclasses import replace
 

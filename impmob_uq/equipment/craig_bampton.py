@@ -258,10 +258,12 @@ class CraigBamptonModel:
         lam = np.diag(kq) / mqd
         if np.any(lam <= 0):
             i = int(np.argmax(lam <= 0))
-            raise InputError(f"{where}: modal coordinate {i + 1} has K_qq / M_qq = {lam[i]:.4g}; expected omega_q^2 > 0")
+            raise InputError(f"{where}: modal coordinate {i + 1} has K_qq / M_qq = {lam[i]:.4g}; expected "
+                             "omega_q^2 > 0")
         scale = 1.0 / np.sqrt(mqd)
         if np.max(np.abs(mqd - 1.0)) > STRUCTURE_TOLERANCE:
-            notes.append(f"modal coordinates rescaled to unit modal mass (M_qq from {mqd.min():.4g} to {mqd.max():.4g})")
+            notes.append(f"modal coordinates rescaled to unit modal mass (M_qq from {mqd.min():.4g} to "
+                         f"{mqd.max():.4g})")
         kbb, mbb, mbq = k[:nb, :nb], m[:nb, :nb], m[:nb, nb:] * scale[None, :]
         empty = np.flatnonzero((np.max(np.abs(k[:nb]), axis=1) == 0) & (np.max(np.abs(m[:nb]), axis=1) == 0))
         if empty.size:
@@ -352,7 +354,8 @@ class CraigBamptonModel:
         chk = self.rigid_body_check(phi)
         if chk.stiffness_residual > RIGID_TOLERANCE:
             raise InputError(f"Craig-Bampton model {self.source}: K_bb does not annihilate the rigid-body motions of "
-                             f"the boundary (max |K_bb Phi_r| = {chk.stiffness_residual:.3g} of max |K_bb| max |Phi_r|, "
+                             f"the boundary (max |K_bb Phi_r| = {chk.stiffness_residual:.3g} of max |K_bb| "
+                             "max |Phi_r|, "
                              f"expected rounding below {RIGID_TOLERANCE:g}); the boundary frames or positions do not "
                              "belong to the matrices (for a Nastran punch file, try blank_cd = 'cp'), or the model is "
                              "not free at its boundary")
@@ -362,9 +365,9 @@ class CraigBamptonModel:
         change = float(np.max(np.abs(k - self.boundary_stiffness)) / np.max(np.abs(self.boundary_stiffness)))
         from dataclasses import replace
 
-        return replace(self, boundary_stiffness=k, notes=self.notes + (
-            f"K_bb projected off the rigid-body motions (K_bb Phi_r was {chk.stiffness_residual:.2g}; K_bb changed by "
-            f"{change:.2g} of its largest entry)",))
+        note = (f"K_bb projected off the rigid-body motions (K_bb Phi_r was {chk.stiffness_residual:.2g}; K_bb "
+                f"changed by {change:.2g} of its largest entry)")
+        return replace(self, boundary_stiffness=k, notes=(*self.notes, note))
 
     # ------------------------------------------------------------------ units
     def to_unit(self, name: str, interface_dofs: Sequence[str] | None = None, *, damping_ratio=0.02,

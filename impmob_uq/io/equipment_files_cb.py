@@ -194,7 +194,8 @@ def read_boundary_geometry(path, *, blank_cd: str = "basic") -> tuple[BoundaryGe
 
 
 def read_craig_bampton_op4(path, *, stiffness: str = "KAA", mass: str = "MAA", n_boundary: int | None = None,
-                           punch=None, drop_empty: bool = True, blank_cd: str = "basic") -> tuple[CraigBamptonModel, BoundaryGeometry | None]:
+                           punch=None, drop_empty: bool = True,
+                           blank_cd: str = "basic") -> tuple[CraigBamptonModel, BoundaryGeometry | None]:
     """A Craig-Bampton model from a Nastran OP4 file (module docstring).
 
     Parameters

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+
 import numpy as np
 
 from ..equipment.measured import QUANTITIES, FrfMatrix

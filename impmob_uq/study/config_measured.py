@@ -134,7 +134,8 @@ def read_measured_unit(t, name: str | None, plate: bool):
             t.add("fit", str(exc))
             return None
         notes += list(result.notes)
-        notes.append(f"modal fit: {result.unit.n_modes} modes, rms relative error {result.rms_relative_error['all']:.3g}")
+        notes.append(f"modal fit: {result.unit.n_modes} modes, rms relative error "
+                     f"{result.rms_relative_error['all']:.3g}")
     if plate and list(chosen) != ["z"]:
         t.add("dofs", f"{list(chosen)}: a plate carrier has one out-of-plane DOF per point; expected dofs = ['z']")
     if name is None or len(t.problems) > n0:
