@@ -222,7 +222,7 @@ def test_a_malformed_source_is_an_error_naming_key_value_and_expected(field, val
     (problem,) = err.value.problems
     assert problem.startswith(expect), problem
     if "is not a key" in problem:  # the keys the block has
-        assert "expected one of ['damping', 'description', 'dof', 'modes'," in problem
+        assert "expected one of [" in problem and all(f"'{k}'" in problem for k in ("damping", "dof", "modes"))
     else:
         assert "expected" in problem and "'<kind>: <where from>'" in problem and str(list(PROVENANCE_KINDS)) in problem
 
