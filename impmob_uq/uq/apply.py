@@ -23,12 +23,12 @@ target                           meaning
 ``unit:NAME.residual_mass``      unit residual mass m_B
 ``unit:NAME.rigid_mass``         effective-mass-table units: rigid mass (factor on the mass and the
                                  inertia, the CG kept; ``value`` sets the mass [kg])
-``unit:NAME.cg_x`` (y, z)        effective-mass-table units with mass, CG and inertia: CG
-                                 coordinate (``value`` [m]; ``factor`` on its offset from the
-                                 reference point)
+``unit:NAME.cg_x``               effective-mass-table units with mass, CG and inertia: CG
+                                 coordinate (also ``cg_y``, ``cg_z``; ``value`` [m]; ``factor`` on
+                                 its offset from the reference point)
 ``unit:NAME.inertia``            the same units: factor on the inertia tensor about the CG
-``unit:NAME.inertia_xx`` (yy,    the same units: one diagonal term of the inertia about the CG
-zz)                              (factor or ``value`` [kg m^2])
+``unit:NAME.inertia_xx``         the same units: one diagonal term of the inertia about the CG
+                                 (also ``inertia_yy``, ``inertia_zz``; factor or ``value`` [kg m^2])
 ``excitation.level``             input PSD level of the base and point-force sources (the
                                  mechanical path; not the acoustic source, which has its own)
 ``excitation.acoustic_level``    acoustic pressure PSD level only (the SPL offset)
