@@ -504,3 +504,17 @@ def test_uq_targets_of_table_units_keep_the_rigid_mass_and_refuse_what_a_unit_la
     out, _ = apply_samples(duck, bind(duck, ["p"], ["unit:BOX.frequency[1]"], ["factor"]), np.array([[1.1], [0.9]]))
     assert out.units[2] is duck.units[2]
     np.testing.assert_allclose(out.units[0].natural_frequency_hz[:, 0], [341.0, 279.0])
+
+
+def test_the_docs_example_unit_loads(tmp_path):
+    # the [[units]] example of docs/study_file_units.md, on the plate of STUDY, reads as written
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "study_file_units.md").read_text()
+    block = doc.split("```toml\n")[1].split("```")[0]
+    head = STUDY.split("[[units]]")[0]
+    tail = "[excitation]" + STUDY.split("[excitation]")[1].replace("unit:BOX.frequency[1]", "unit:BOX.frequency[2]")
+    s = _study(tmp_path, head + block + "\n" + tail)
+    (box,) = s.system.units
+    assert box.interface_dofs == ("BOX.f1.z", "BOX.f2.z", "BOX.f3.z", "BOX.f4.z") and box.n_modes == 2
+    np.testing.assert_allclose(box.damping_ratio, [0.025, 1 / 30])
