@@ -187,6 +187,28 @@ def test_six_dof_unit_and_four_foot_unit_equal_the_assembled_frame(grid):
     assert _rel(res.grms()[cols], rms(F_HZ, total * per_g, axis=0)) < 1e-9
 
 
+def test_six_dof_unit_alone_takes_the_fused_kernel_with_the_same_numbers(grid):
+    # a table unit on one point (no attachment) is a plain 6 x 6 unit: the fused kernel takes it
+    # (PSDs equal the numpy path to 1e-12) and its transfer functions equal the assembled frame
+    # under base z to 1e-9 (measured 1e-11)
+    from impmob_uq.solver import _fused_ok
+
+    K, M, X, dof, r = grid
+    box_a, _ = _boxes(X)
+    a_dofs = [dof(6, k) for k in range(6)]
+    car, C = _carrier(grid, a_dofs, [f"n6.{d}" for d in ("x", "y", "z", "rx", "ry", "rz")])
+    ua = _table_unit("A", box_a, point="n6")
+    exc = Excitation(tuple(Source("base", d, FlatSpectrum()) for d in ("x", "y", "z")))
+    sysm = CoupledSystem(car, [ua], exc)
+    assert _fused_ok(sysm.units)
+    assert _rel(solve(sysm, F_HZ).psd, solve(sysm, F_HZ, use_compiled=False).psd) < 1e-12
+    res = solve(CoupledSystem(car, [ua], Excitation.base(FlatSpectrum(), "z")), F_HZ, keep_transfer=True)
+    box_a.b, box_a.T = a_dofs, None
+    ref = direct_solve_units(K, M, C, r[:, 2], [box_a], F_HZ)
+    assert _rel(res.h_accel[..., 0], ref["accel"][:, a_dofs]) < 1e-9
+    assert _rel(res.h_force[..., 0], ref["force"][:, a_dofs]) < 1e-9
+
+
 def test_four_z_feet_unit_equals_the_assembled_frame(grid):
     # oracle 1, plate case: unit C on four z-only feet (nodes 6, 8, 13, 11), unit DOFs z, rx, ry
     # (x, y, rz held), base input along z: interface accelerations, foot forces and the reference
