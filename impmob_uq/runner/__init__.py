@@ -4,6 +4,8 @@
   the loky/Dask dispatch;
 * :mod:`~impmob_uq.runner.reduction` -- what a worker is given (:class:`RunContext`,
   :class:`FunctionContext`) and what it keeps of each sample (:class:`Reduction`);
+* :mod:`~impmob_uq.runner.streaming` -- :func:`run_stream`, :func:`run_sobol_streamed`: designs
+  made per chunk and outputs consumed per chunk (a million-row Sobol' study in bounded memory);
 * :mod:`~impmob_uq.runner.store` -- the durable :class:`ChunkStore` and canonical fingerprints;
 * :mod:`~impmob_uq.runner.preflight` -- memory, disk and backend checks made before a run starts
   (:func:`estimate_resources`, :func:`check_resources`, :func:`check_backend`).
@@ -23,6 +25,7 @@ from .preflight import (
 )
 from .reduction import FunctionContext, Reduction, RunContext, reduce_psd, spectral_weights
 from .store import ChunkResult, ChunkStore, fingerprint
+from .streaming import ArraySource, StreamRunResult, evaluate_rows, run_sobol_streamed, run_stream
 
 __all__ = [
     "BACKENDS", "RunResult", "evaluate_chunk", "run_design", "Progress",
@@ -30,4 +33,5 @@ __all__ = [
     "check_resources", "estimate_resources", "estimate_run",
     "FunctionContext", "Reduction", "RunContext", "reduce_psd", "spectral_weights",
     "ChunkResult", "ChunkStore", "fingerprint",
+    "ArraySource", "StreamRunResult", "evaluate_rows", "run_sobol_streamed", "run_stream",
 ]

@@ -281,16 +281,23 @@ def _consume(gen, collect) -> None:
 
 
 def _run_parallel(payload, key, todo, values, info, fail_fast, collect):
+    tasks = ((_worker, (payload, key, i, a, values[a:b], fail_fast)) for i, a, b in todo)
+    _run_tasks(tasks, payload, info, collect)
+
+
+def _run_tasks(tasks, payload, info, collect):
+    """Run ``(function, args)`` tasks on the loky or Dask backend of ``info`` (the context
+    ``payload`` scattered once to Dask workers), feeding results to ``collect`` as they finish."""
     from joblib import Parallel, delayed, parallel_config
 
-    tasks = (delayed(_worker)(payload, key, i, a, values[a:b], fail_fast) for i, a, b in todo)
+    jobs = (delayed(fn)(*args) for fn, args in tasks)
     if info.backend == "loky":
         with parallel_config(backend="loky", n_jobs=info.n_jobs, inner_max_num_threads=1):
-            _consume(Parallel(return_as="generator_unordered")(tasks), collect)
+            _consume(Parallel(return_as="generator_unordered")(jobs), collect)
         return
     with _dask_client(info) as _client:
         with parallel_config(backend="dask", scatter=[payload]):
-            _consume(Parallel(return_as="generator_unordered")(tasks), collect)
+            _consume(Parallel(return_as="generator_unordered")(jobs), collect)
 
 
 @contextmanager

@@ -77,6 +77,8 @@ __all__ = [
     "sobol_convergence",
     "widest_top_interval",
     "needs_more_samples",
+    "SaltelliAccumulator",
+    "sobol_indices_streamed_replicated",
 ]
 
 #: interval kinds: randomized-QMC replicates (the default for scrambled designs) or SALib's bootstrap
@@ -238,6 +240,10 @@ class SobolResult:
         scramblings; then ``num_resamples`` and ``seed`` are unused, 0).
     replicates : int
         Number R of independently scrambled designs (1 for the bootstrap).
+    S2, S2_conf : ndarray, shape (k, k, *trailing), optional
+        Second-order indices (Saltelli 2002, SALib's estimator) and their half-widths, in the
+        upper triangle (``S2[j, l]``, j < l; NaN elsewhere, as SALib); only from
+        :class:`SaltelliAccumulator` with second order.
     """
 
     names: tuple
@@ -253,6 +259,8 @@ class SobolResult:
     label: str
     interval: str = "bootstrap"
     replicates: int = 1
+    S2: np.ndarray | None = None
+    S2_conf: np.ndarray | None = None
 
 
 def _resample_counts(n_base: int, num_resamples: int, seed: int) -> np.ndarray:
@@ -728,3 +736,239 @@ def needs_more_samples(result: SobolResult, target_width: float, top=3, output=N
         raise InputError(f"target_width = {target_width!r}: expected a positive interval width")
     width = widest_top_interval(result, top, output)
     return bool(width > target_width)
+
+
+# ----------------------------------------------------------------------------- streamed estimator
+class SaltelliAccumulator:
+    """S1, ST (and S2) of a Saltelli design fed chunk by chunk: memory bounded by a chunk, not N.
+
+    Every estimator of :func:`sobol_indices_vectorized` (and SALib's second order) is a ratio of
+    sums over the N base blocks, once the global mean ``m`` of all rows is known; SALib's
+    normalisation ``(Y - m) / std(Y)`` enters only through ``m`` (the ``std`` cancels in every
+    ratio), and ``m`` enters linearly, e.g. for the first order::
+
+        mean((B - m)(AB_j - A)) = (sum B (AB_j - A) - m sum (AB_j - A)) / N
+
+    So :meth:`add` keeps, per output column, the sums of ``A, B, A^2, B^2, B (AB_j - A),
+    AB_j - A, (A - AB_j)^2`` and, with second order, ``A B, BA_j, AB_j, BA_j AB_l`` (j < l), and
+    the same sums weighted by SALib's bootstrap resampling counts (one ``(R, n_blocks)`` matrix
+    product per chunk); :meth:`result` divides them. Values are shifted by the column means of
+    the first chunk before squaring, so that the sums of squares do not cancel. The numbers equal
+    :func:`sobol_indices_vectorized` (and :func:`sobol_indices` for S2) to rounding (1e-12,
+    tests/test_sobol_streaming.py); for given chunk boundaries they are deterministic, so a
+    resumed run that feeds the same chunks in the same order gives the same bits.
+
+    Parameters
+    ----------
+    problem : dict
+        SALib problem (``groups`` give group indices).
+    n_base : int
+        Base sample N of the design.
+    n_outputs : int
+        Output columns C of every chunk.
+    calc_second_order : bool
+        The design has the BA rows; then S2 (and its bootstrap half-width) is estimated.
+    conf_level, num_resamples, seed
+        As in :func:`sobol_indices_vectorized` (SALib's draw of the resamples).
+    bootstrap : bool
+        Accumulate the bootstrap sums (False: point estimates only, ``*_conf`` NaN).
+    """
+
+    def __init__(self, problem, n_base: int, n_outputs: int, *, calc_second_order: bool = False,
+                 conf_level: float = 0.95, num_resamples: int = 100, seed: int = DEFAULT_SEED,
+                 bootstrap: bool = True) -> None:
+        self.names = _factor_names(problem)
+        _check_options(conf_level, num_resamples, seed)
+        if isinstance(n_base, bool) or int(n_base) != n_base or n_base < 2:
+            raise InputError(f"n_base = {n_base!r}: expected an integer >= 2")
+        if isinstance(n_outputs, bool) or int(n_outputs) != n_outputs or n_outputs < 1:
+            raise InputError(f"n_outputs = {n_outputs!r}: expected an integer >= 1")
+        self.problem = problem
+        self.k = k = len(self.names)
+        self.N, self.C = int(n_base), int(n_outputs)
+        self.second = bool(calc_second_order)
+        self.step = 2 * k + 2 if self.second else k + 2
+        self.conf_level, self.R, self.seed = float(conf_level), int(num_resamples), int(seed)
+        self.bootstrap = bool(bootstrap)
+        self.next_block = 0
+        self._shift = None
+        self._iu = np.triu_indices(k, 1)
+        C = self.C
+        self._s = {name: np.zeros(shape) for name, shape in self._layout()}
+        self._s["n"] = 0
+        self._s["y"], self._s["yy"] = np.zeros(C), np.zeros(C)
+        self._s["lo"], self._s["hi"] = np.full(C, np.inf), np.full(C, -np.inf)  # A and B rows
+        self._s["lo_d"], self._s["hi_d"] = np.full(C, np.inf), np.full(C, -np.inf)  # drawn A, B rows
+        if self.bootstrap:
+            counts, drawn = _resample_counts(self.N, self.R, self.seed)
+            self._W = np.ascontiguousarray(counts)  # (N, R)
+            self._drawn = np.zeros(self.N, dtype=bool)
+            self._drawn[drawn] = True
+            self._M = np.zeros((self.R, self._n_terms() * C))
+
+    # layout of the per-block terms: (name, rows of the (T, C) block)
+    def _layout(self):
+        k, C = self.k, self.C
+        out = [("A", (C,)), ("B", (C,)), ("AA", (C,)), ("BB", (C,)), ("Bd", (k, C)), ("d", (k, C)),
+               ("dd", (k, C))]
+        if self.second:
+            out += [("AB", (C,)), ("BA", (k, C)), ("ABj", (k, C)), ("P", (len(self._iu[0]), C))]
+        return out
+
+    def _n_terms(self) -> int:
+        return sum(int(np.prod(shape)) // self.C for _, shape in self._layout())
+
+    def add(self, Y) -> None:
+        """Feed the outputs ``(n_blocks * step, C)`` of the next whole base blocks (in design order)."""
+        Y = np.asarray(Y, dtype=float)
+        if Y.ndim == 1 and self.C == 1:
+            Y = Y[:, None]
+        if Y.ndim != 2 or Y.shape[1] != self.C or Y.shape[0] % self.step:
+            raise ShapeError(f"Y: shape {Y.shape}; expected (a multiple of {self.step} rows = whole Saltelli "
+                             f"blocks, {self.C} output columns)")
+        nb = Y.shape[0] // self.step
+        b0 = self.next_block
+        if b0 + nb > self.N:
+            raise ShapeError(f"Y: blocks {b0}..{b0 + nb} go past the design's N = {self.N} base blocks")
+        if not np.all(np.isfinite(Y)):
+            bad = b0 * self.step + np.flatnonzero(~np.isfinite(Y).all(axis=1))
+            raise InputError(f"Y: rows {bad[:10].tolist()} contain NaN or inf; expected finite model outputs "
+                             "(a failed sample cannot enter the Sobol' sums)")
+        if nb == 0:
+            return
+        if self._shift is None:
+            self._shift = Y.mean(axis=0)
+        s, k = self._s, self.k
+        Ys = (Y - self._shift).reshape(nb, self.step, self.C)
+        A, B, AB = Ys[:, 0], Ys[:, -1], Ys[:, 1:k + 1].transpose(1, 0, 2)  # AB (k, nb, C)
+        s["n"] += Y.shape[0]
+        s["y"] += Ys.sum(axis=(0, 1))
+        s["yy"] += (Ys ** 2).sum(axis=(0, 1))
+        ab_raw = np.concatenate([Y.reshape(nb, self.step, self.C)[:, 0], Y.reshape(nb, self.step, self.C)[:, -1]])
+        s["lo"] = np.minimum(s["lo"], ab_raw.min(axis=0))
+        s["hi"] = np.maximum(s["hi"], ab_raw.max(axis=0))
+        d = AB - A  # (k, nb, C)
+        terms = {"A": A, "B": B, "AA": A * A, "BB": B * B, "Bd": (B * d).transpose(1, 0, 2),
+                 "d": d.transpose(1, 0, 2), "dd": (d * d).transpose(1, 0, 2)}
+        if self.second:
+            BA = Ys[:, k + 1:2 * k + 1]  # (nb, k, C)
+            ABt = AB.transpose(1, 0, 2)
+            j, m = self._iu
+            terms.update({"AB": A * B, "BA": BA, "ABj": ABt, "P": BA[:, j] * ABt[:, m]})
+        for name, _ in self._layout():
+            s[name] += terms[name].sum(axis=0)
+        if self.bootstrap:
+            drawn = self._drawn[b0:b0 + nb]
+            if drawn.any():
+                both = np.concatenate([Y.reshape(nb, self.step, self.C)[drawn, 0],
+                                       Y.reshape(nb, self.step, self.C)[drawn, -1]])
+                s["lo_d"] = np.minimum(s["lo_d"], both.min(axis=0))
+                s["hi_d"] = np.maximum(s["hi_d"], both.max(axis=0))
+            block = np.concatenate([terms[name].reshape(nb, -1) for name, _ in self._layout()], axis=1)
+            self._M += self._W[b0:b0 + nb].T @ block
+        self.next_block = b0 + nb
+
+    @property
+    def complete(self) -> bool:
+        return self.next_block == self.N
+
+    def _split(self, flat):
+        """(…, T*C) bootstrap sums -> dict of (…, *shape) by term name."""
+        out, i = {}, 0
+        for name, shape in self._layout():
+            size = int(np.prod(shape))
+            out[name] = flat[..., i:i + size].reshape(flat.shape[:-1] + shape)
+            i += size
+        return out
+
+    def _estimates(self, s, m):
+        """S1, ST (k, ...) [and S2 (n_pairs, ...)] from sums ``s`` and the shifted global mean ``m``."""
+        N = self.N
+        mean_ab = (s["A"] + s["B"]) / (2 * N)
+        var = (s["AA"] + s["BB"]) / (2 * N) - mean_ab ** 2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v = var[..., None, :]
+            s1 = (s["Bd"] - m * s["d"]) / N / v
+            st = 0.5 * s["dd"] / N / v
+            s2 = None
+            if self.second:
+                j, l_ = self._iu
+                vjk = (s["P"] - s["AB"][..., None, :]
+                       - m * (s["BA"][..., j, :] + s["ABj"][..., l_, :] - (s["A"] + s["B"])[..., None, :])) / N / v
+                s2 = vjk - s1[..., j, :] - s1[..., l_, :]
+        return s1, st, s2, var
+
+    def result(self) -> SobolResult:
+        """The indices once every base block has been fed (arrays of shape ``(k, C)``)."""
+        if not self.complete:
+            raise InputError(f"Sobol' accumulator: {self.next_block} of {self.N} base blocks fed; expected all "
+                             "(the run is not finished)")
+        s, k, C = self._s, self.k, self.C
+        n = s["n"]
+        m = s["y"] / n  # global mean of the shifted outputs
+        std = np.sqrt(np.maximum(s["yy"] / n - m ** 2, 0.0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok = (std > 0) & ((s["hi"] - s["lo"]) / std > _EPS)
+        s1, st, s2, var = self._estimates(s, m)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            good = var / std ** 2 > _EPS  # SALib: the normalised variance
+        s1, st = np.where(good, s1, 0.0), np.where(good, st, 0.0)
+        if s2 is not None:
+            s2 = np.where(good, s2, 0.0)
+        nan = np.full((k, C), np.nan)
+        s1c, stc, s2c = nan, nan.copy(), None
+        z = norm.ppf(0.5 + self.conf_level / 2)
+        if self.bootstrap:
+            b = self._split(self._M)
+            s1_b, st_b, s2_b, var_b = self._estimates(b, m)
+            good_b = (var_b / std ** 2 > _EPS)[:, None, :]
+            s1_b, st_b = np.where(good_b, s1_b, 0.0), np.where(good_b, st_b, 0.0)
+            varied = s["hi_d"] != s["lo_d"]
+            s1c = np.where(varied, z * s1_b.std(axis=0, ddof=1), 0.0)
+            stc = np.where(varied, z * st_b.std(axis=0, ddof=1), 0.0)
+            if s2_b is not None:
+                s2c = z * np.where(good_b, s2_b, 0.0).std(axis=0, ddof=1)
+        S2 = S2c = None
+        if s2 is not None:
+            j, l_ = self._iu
+            S2 = np.full((k, k, C), np.nan)
+            S2[j, l_] = np.where(ok, s2, np.nan)
+            S2c = np.full((k, k, C), np.nan)
+            if s2c is not None:
+                S2c[j, l_] = np.where(ok, s2c, np.nan)
+        _warn_constant(int(np.count_nonzero(~ok)), C)
+        interval = (f"{100 * self.conf_level:g}% bootstrap half-widths (R={self.R}, seed={self.seed})"
+                    if self.bootstrap else "no intervals")
+        label = _label(self.problem, self.N, k, interval) + (", S2 (Saltelli 2002)" if self.second else "")
+        return SobolResult(tuple(self.names), np.where(ok, s1, np.nan), np.where(ok, s1c, np.nan),
+                           np.where(ok, st, np.nan), np.where(ok, stc, np.nan), self.N, self.conf_level,
+                           self.R if self.bootstrap else 0, self.seed if self.bootstrap else 0,
+                           bool(self.problem.get("groups")), label, S2=S2, S2_conf=S2c)
+
+
+def sobol_indices_streamed_replicated(accumulators, conf_level=0.95) -> SobolResult:
+    """Randomized-QMC replicate intervals from R >= 3 complete accumulators of independently
+    scrambled designs (replicate 0 first): the point estimates of replicate 0 and half-widths
+    ``t_{R-2}((1 + conf_level)/2) * s``, as :func:`sobol_indices_replicated` (S2 included)."""
+    accs = list(accumulators)
+    R = len(accs)
+    if R < 3:
+        raise InputError(f"accumulators: {R}; expected at least 3 independently scrambled designs")
+    if not 0 < conf_level < 1:
+        raise InputError(f"conf_level = {conf_level!r}: expected a fraction between 0 and 1")
+    res = [a.result() for a in accs]
+    tq = float(student_t.ppf(0.5 + conf_level / 2, R - 2))
+    ok = np.logical_and.reduce([np.isfinite(r.ST) for r in res])
+
+    def spread(key):
+        arr = [getattr(r, key) for r in res[1:]]
+        if arr[0] is None:
+            return None
+        return tq * np.stack(arr).std(axis=0, ddof=1)
+
+    r0 = res[0]
+    s2c = spread("S2")
+    label = _label(accs[0].problem, r0.n_base, len(r0.names), f"{100 * conf_level:g}% randomized-QMC "
+                   f"half-widths (t with {R - 2} dof over R={R} independently scrambled designs)")
+    return SobolResult(r0.names, r0.S1, np.where(ok, spread("S1"), np.nan), r0.ST, np.where(ok, spread("ST"), np.nan),
+                       r0.n_base, float(conf_level), 0, 0, r0.grouped, label, "replicates", R, S2=r0.S2, S2_conf=s2c)

@@ -71,7 +71,8 @@ from scipy.stats import qmc
 from impmob_uq.errors import InputError, ShapeError
 from impmob_uq.uq.parameters import ParameterSpace
 
-__all__ = ["METHODS", "SampleDesign", "make_design", "expected_rows", "make_replicated_designs", "replicate_seed"]
+__all__ = ["METHODS", "SampleDesign", "make_design", "expected_rows", "make_replicated_designs", "replicate_seed",
+           "SaltelliStream", "SaltelliRows", "saltelli_stream"]
 
 #: sample-design methods understood by :func:`make_design`
 METHODS = ("monte_carlo", "lhs", "sobol_qmc", "saltelli", "morris")
@@ -479,3 +480,138 @@ def _morris(space: ParameterSpace, n: int, seed: int, o: dict):
     )
     unit = (np.rint(grid * (p - 1)) + 0.5) / p
     return unit, n
+
+
+# ----------------------------------------------------------------------------- streamed Saltelli design
+@dataclass(frozen=True, eq=False)
+class SaltelliStream:
+    """A Saltelli design made block by block, never held whole (a million-row Sobol' study).
+
+    Rows ``[a, b)`` of :meth:`values` equal ``make_design(space, "saltelli", n, seed,
+    calc_second_order=...).values[a:b]`` bit for bit (tested), but only the ``N x 2D`` base
+    sequence is kept (SALib's ``qmc.Sobol(d=2D, scramble=True, seed).random(N)``, 8 MB for
+    N = 8192, D = 60); a block's ``2D + 2`` (or ``D + 2``) rows are written from it on request, as
+    SALib writes them (A, the AB_j, the BA_j with second order, B), and mapped by the space.
+    SALib's own sampler loops in Python over every entry (minutes for a million rows) and returns
+    the whole array; this makes the rows of a chunk in a few vectorized operations.
+
+    Build it with :func:`saltelli_stream` (same checks as :func:`make_design`).
+    """
+
+    space: ParameterSpace
+    n_base: int
+    seed: int
+    calc_second_order: bool
+    base: np.ndarray  # (N, 2D) unit points: columns :D are A, D: are B
+    switch: np.ndarray  # (Dg, D) bool: the columns that group g takes from the other matrix
+
+    @property
+    def n_groups(self) -> int:
+        return self.switch.shape[0]
+
+    @property
+    def step(self) -> int:
+        """Rows per base block: ``2 Dg + 2`` with second order, else ``Dg + 2``."""
+        return (2 if self.calc_second_order else 1) * self.n_groups + 2
+
+    @property
+    def n_samples(self) -> int:
+        return self.n_base * self.step
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.space.names
+
+    def unit_rows(self, start: int, stop: int) -> np.ndarray:
+        """Unit-hypercube rows ``start .. stop`` (any row range, in SALib's order)."""
+        return self.rows(start, stop).unit()
+
+    def values(self, start: int, stop: int) -> np.ndarray:
+        """Physical values of rows ``start .. stop`` (the space's marginal ``ppf``, row by row)."""
+        return self.rows(start, stop).values()
+
+    def rows(self, start: int, stop: int) -> "SaltelliRows":
+        """A small picklable task for rows ``start .. stop``: the base rows of their blocks only
+        (what a worker needs to write them; the whole base sequence never travels)."""
+        start, stop = int(start), int(stop)
+        if not 0 <= start <= stop <= self.n_samples:
+            raise InputError(f"Saltelli stream: rows {start}..{stop}; expected 0 <= start <= stop <= {self.n_samples}")
+        s = self.step
+        b0, b1 = start // s, -(-stop // s)
+        return SaltelliRows(self.space, self.switch, self.calc_second_order, np.array(self.base[b0:b1]),
+                            start - b0 * s, stop - start)
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the method, seed, size, names and the base sequence (which fixes every row)."""
+        h = hashlib.sha256()
+        meta = {"method": "saltelli_stream", "seed": self.seed, "n_base": self.n_base,
+                "calc_second_order": self.calc_second_order, "names": list(self.names),
+                "groups": None if self.space.group_of is None else list(self.space.group_of)}
+        h.update(json.dumps(meta, sort_keys=True).encode())
+        h.update(b"\0")
+        h.update(np.ascontiguousarray(self.base, dtype="<f8").tobytes())
+        # the marginals map the unit rows to the values
+        h.update(repr([(p.name, repr(p.distribution)) for p in self.space.parameters]).encode())
+        return h.hexdigest()
+
+
+@dataclass(frozen=True, eq=False)
+class SaltelliRows:
+    """Rows ``offset .. offset + n`` of the Saltelli blocks whose base rows are ``base``."""
+
+    space: ParameterSpace
+    switch: np.ndarray
+    calc_second_order: bool
+    base: np.ndarray  # (n_blocks, 2D)
+    offset: int
+    n: int
+
+    def unit(self) -> np.ndarray:
+        D = self.base.shape[1] // 2
+        g = self.switch.shape[0]
+        s = (2 if self.calc_second_order else 1) * g + 2
+        A, B = self.base[:, :D], self.base[:, D:]
+        out = np.empty((self.base.shape[0], s, D))
+        out[:, 0] = A
+        for k in range(g):
+            out[:, 1 + k] = np.where(self.switch[k], B, A)
+            if self.calc_second_order:
+                out[:, 1 + g + k] = np.where(self.switch[k], A, B)
+        out[:, s - 1] = B
+        return out.reshape(-1, D)[self.offset:self.offset + self.n]
+
+    def values(self) -> np.ndarray:
+        return self.space.transform(self.unit())
+
+
+def saltelli_stream(space: ParameterSpace, n: int, seed: int, *, calc_second_order: bool = False) -> SaltelliStream:
+    """The streamed twin of ``make_design(space, "saltelli", n, seed, calc_second_order=...)``.
+
+    Raises
+    ------
+    InputError
+        As :func:`make_design` for ``saltelli``: bad ``n`` (a power of two) or ``seed``, a
+        correlated space.
+    """
+    if not isinstance(space, ParameterSpace):
+        raise InputError(f"design: field 'space' = {space!r}; expected a ParameterSpace")
+    n = _check_n("saltelli", n)
+    seed = _check_seed(seed)
+    space.require_independent("saltelli")
+    if not _is_power_of_two(n):
+        lower = 2 ** math.floor(math.log2(n))
+        raise InputError(
+            f"design 'saltelli': field 'n' (base sample N) = {n}; expected a power of two, "
+            f"e.g. {lower} or {2 * lower}"
+        )
+    D = space.dimension
+    # the base sequence exactly as SALib.sample.sobol.sample draws it (scramble=True, skip_values=0)
+    base = qmc.Sobol(d=2 * D, scramble=True, seed=seed).random(n)  # seed=, as SALib (rng= draws differently)
+    groups = space.group_of
+    if groups is None:
+        switch = np.eye(D, dtype=bool)
+    else:
+        names = list(pd.unique(np.asarray(groups)))
+        switch = np.array([[groups[j] == g for j in range(D)] for g in names], dtype=bool)
+    base.setflags(write=False)
+    return SaltelliStream(space, n, seed, bool(calc_second_order), base, switch)
