@@ -101,3 +101,16 @@ def test_a_fit_without_peaks_or_with_too_many_modes_is_refused():
     true = EquipmentUnit("U", ("U.z",), [200.0], [0.02], [[2.0]], [[0.5]])
     with pytest.raises(InputError, match=r"3 modes asked for but only 1 peak"):
         fit_apparent_mass(F, exact(true), ("U.z",), n_modes=3)
+
+
+def test_a_mode_seen_only_in_a_rotation_is_found():
+    """z in kg and ry in kg m^2 (a 0.01 kg m^2 unit): the 400 Hz mode moves ry only (0.0025 kg m^2 of
+    effective inertia). Peak picking scales each DOF by its own median, so the mode is found (on the
+    raw sum |M_zz| + |M_ryry| it is lost below the noise peaks, 0.016 decades: only 1 mode was found)."""
+    dofs = ("U.z", "U.ry")
+    true = EquipmentUnit("U", dofs, [150.0, 400.0], [0.02, 0.02], [[2.0, 0.0], [0.0, 0.05]],
+                         np.diag([1.0, 0.01]))
+    fit = fit_apparent_mass(F, noisy(exact(true)), dofs, name="U")
+    assert fit.unit.n_modes == 2
+    assert fit.unit.natural_frequency_hz == pytest.approx([150.0, 400.0], rel=5e-4)
+    assert fit.unit.participation[1, 1] ** 2 == pytest.approx(0.0025, rel=0.02)

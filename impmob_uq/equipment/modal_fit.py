@@ -10,8 +10,9 @@ unit (frequencies, Q, effective masses; the residual takes up mass changes).
 
 Procedure (:func:`fit_apparent_mass`):
 
-1. peak picking: the peaks of sum_i |M~_ii(f)| (prominence in decades), the damping from the
-   half-power width of each peak;
+1. peak picking: the peaks of sum_i |M~_ii(f)| / median_f |M~_ii| (each DOF on its own scale, so
+   a mode seen in a rotation in kg m^2 counts as one seen in kg; prominence in decades), the
+   damping from the half-power width of each peak;
 2. variable projection: for given poles (omega_n, xi_n) the model is linear in the symmetric
    matrices A_n = L_n^T L_n and m_B, which a linear least-squares solve gives; the poles are
    refined by :func:`scipy.optimize.least_squares` on that projected residual;
@@ -87,7 +88,8 @@ def _transmissibility(omega, wn, xi):
 def _peaks(f, m, n_modes, where):
     from scipy.signal import find_peaks, peak_prominences
 
-    ind = np.sum(np.abs(np.einsum("fii->fi", m)), axis=1)
+    diag = np.abs(np.einsum("fii->fi", m))  # each DOF scaled by its median: kg and kg m^2 alike
+    ind = np.sum(diag / np.maximum(np.median(diag, axis=0), 1e-300), axis=1)
     ind = np.maximum(ind, np.max(ind) * 1e-300)
     lg = np.log10(ind)
     pk, _ = find_peaks(lg)
