@@ -458,7 +458,7 @@ def test_a_study_file_with_a_measured_unit_loads_and_solves(tmp_path):
 
 
 def test_the_acoustic_path_takes_a_measured_unit():
-    """A diffuse field on a plate carrier: the measured unit from the exact FRF gives the modal unit's
+    """An acoustic field on a plate carrier: the measured unit from the exact FRF gives the modal unit's
     PSDs (study grid on the measured points: 1e-10)."""
     from impmob_uq.carriers.plate import SimplySupportedPlate
     from impmob_uq.model import Source
@@ -468,7 +468,9 @@ def test_the_acoustic_path_takes_a_measured_unit():
     car = plate.carrier([(0.4, 0.3)], ["BOX.z"], max_frequency_hz=3000.0, damping=0.03, n_terms=100,
                         surface_grid=(12, 9))
     third = [20, 25, 31.5, 40, 50, 63, 80, 100, 125, 160, 200, 250, 315, 400, 500, 630, 800, 1000, 1250, 1600, 2000]
-    src = Source("acoustic", "surface", SplTable(third, [130.0] * 21, "third_octave"), field=AcousticField())
+    # c = 1e12 m/s: the k -> 0 limit (a uniform pressure), whose joint acceptances are quick to tabulate
+    src = Source("acoustic", "surface", SplTable(third, [130.0] * 21, "third_octave"),
+                 field=AcousticField(sound_speed_m_s=1e12))
     f = np.geomspace(20.0, 2000.0, 300)
     modal = modal_unit("BOX.z")
     meas = MeasuredUnit("BOX", ("BOX.z",), f, exact(f, modal))

@@ -57,6 +57,7 @@ def test_one_dof_fit_recovers_frequencies_effective_masses_and_damping():
     assert fit.worst_band()["band_center_hz"] in set(q["band_center_hz"])
 
 
+@pytest.mark.slow
 def test_three_dof_fit_recovers_participation_vectors_and_the_residual_matrix():
     """Four modes coupling x, z and ry (a 3-DOF apparent-mass matrix): the rank-one fit and the
     joint refinement give each L_n (up to its sign) and m_B."""
