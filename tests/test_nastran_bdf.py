@@ -426,3 +426,94 @@ def test_shells_nsm_ctria3_and_unit_invariance(tmp_path):
     f_si, _ = _modes(si, 4)
     f_mm, _ = _modes(mm, 4)
     np.testing.assert_allclose(f_mm, f_si, rtol=1e-6)
+
+
+@needs_ccx
+def test_pshell_sandwich_12i_t3_is_the_equivalent_shell(tmp_path):
+    """A cantilevered strip (0.6 x 0.1 m, 12 x 2 CQUAD4) with PSHELL 12I/T^3 = 4: bending stiffness
+    4x, membrane stiffness and mass unchanged, so the first bending frequency doubles (within
+    0.5 %; nu = 0 so that the thicker equivalent shell has no other plate effect) and the
+    in-plane (axial) mode does not move (to 0.1 %); a MID2 with twice MID1's modulus and
+    12I/T^3 = 2 is the same plate."""
+    def bulk(ratio, mid2="1", extra=""):
+        lines = []
+        nx, ny = 12, 2
+        for j in range(ny + 1):
+            for i in range(nx + 1):
+                lines.append(f"GRID,{j * (nx + 1) + i + 1},,{i * 0.05},{j * 0.05},0.")
+        for j in range(ny):
+            for i in range(nx):
+                n1 = j * (nx + 1) + i + 1
+                lines.append(f"CQUAD4,{j * nx + i + 1},1,{n1},{n1 + 1},{n1 + nx + 2},{n1 + nx + 1}")
+        lines.append(f"PSHELL,1,1,0.002,{mid2},{ratio}")
+        lines.append("MAT1,1,7.e10,,0.,2700.")  # nu = 0: no plate/beam (anticlastic) effect of the thickness
+        lines.append(extra)
+        lines.append("SPC1,1,123456," + ",".join(str(j * (nx + 1) + 1) for j in range(ny + 1)))
+        return "\n".join(lines)
+
+    case = "SPC = 1\n"
+    base = convert_bdf(_deck(tmp_path / "a", bulk(1.0), case), tmp_path / "a", units="m-N-s")
+    sand = convert_bdf(_deck(tmp_path / "b", bulk(4.0), case), tmp_path / "b", units="m-N-s")
+    mid2 = convert_bdf(_deck(tmp_path / "c", bulk(2.0, "2", "MAT1,2,1.4e11,,0.,0."), case), tmp_path / "c",
+                       units="m-N-s")
+    assert sand.mass_kg == pytest.approx(base.mass_kg, rel=1e-12) == pytest.approx(2700 * 0.002 * 0.06)
+    assert any("12I/T^3" in n for n in sand.notes)
+    nev = 40
+    fa, sa = _modes(base, nev)
+    fb, _ = _modes(sand, nev)
+    fc, _ = _modes(mid2, nev)
+    assert fb[0] / fa[0] == pytest.approx(2.0, rel=0.005)
+    np.testing.assert_allclose(fc, fb, rtol=1e-6)
+
+    def axial(f, shapes):  # the first mode whose tip moves mostly along x
+        for k in range(len(f)):
+            tip = np.abs(np.array(shapes[k + 1][13]))
+            if tip[0] > 10 * max(tip[1], tip[2]):
+                return f[k]
+        raise AssertionError("no axial mode")
+
+    _, sb = _modes(sand, nev)
+    assert axial(fb, sb) == pytest.approx(axial(fa, sa), rel=1e-3)
+
+
+def test_conm2_skip_keeps_their_grids_and_lists_them(tmp_path):
+    bulk = """
+    GRID,1,,0.,0.,0.
+    GRID,2,,1.,0.,0.
+    CONROD,10,1,2,1,1.e-4
+    MAT1,1,2.e11,,0.3,7800.
+    CONM2,20,2,,5.,0.,0.,0.1
+    """
+    conv = convert_bdf(_deck(tmp_path, bulk), tmp_path, units="m-N-s", conm2="skip")
+    text = conv.inp_path.read_text()
+    assert "TYPE=MASS" not in text and "*NSET, NSET=CONM2_20\n2" in text
+    assert "*ELSET, ELSET=ESTRUCT\n10" in text
+    assert conv.mass_kg == pytest.approx(7800 * 1e-4)
+    eid, grid, m, cg, _ = conv.conm2[0]
+    assert (eid, grid, m) == (20, 2, 5.0) and cg[2] == pytest.approx(0.1)
+    with pytest.raises(InputError, match="conm2"):
+        convert_bdf(_deck(tmp_path, bulk), tmp_path, units="m-N-s", conm2="drop")
+
+
+BUS = Path(__file__).parents[1] / "studies" / "bus_bdf"
+
+
+def test_bus_deck_converts(tmp_path):
+    """The shipped bus deck (mm-N-t): 380 CQUAD4 + 8 CTRIA3, 32 CBAR, 5 RBE2 + 3 RBE3, 8 CONM2
+    (72 kg); structure 31.137 kg: panels (100 kg/m^3 * 12 mm + 2.5 kg/m^2) * 5.8 m^2 = 21.46 kg,
+    ring 2700 kg/m^3 * 896 mm^2 * 4 m = 9.677 kg; the deck is what make_bus.py writes."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_bus", BUS / "make_bus.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.build()[0] == (BUS / "bus.bdf").read_text()
+    conv = convert_bdf(BUS / "bus.bdf", tmp_path, units="mm-N-t")
+    assert conv.element_counts == {"S4": 380, "S3": 8, "B32R": 32, "MASS": 48}
+    assert conv.cards["RBE2"] == 5 and conv.cards["RBE3"] == 3 and len(conv.conm2) == 8
+    panels = (100 * 0.012 + 2.5) * (4 * 1.0 * 1.2 + 1.0)
+    ring = 2700 * (60 * 60 - 52 * 52) * 1e-6 * 4.0
+    assert conv.structural_mass_kg == pytest.approx(panels + ring, rel=1e-9)
+    assert sum(c[2] for c in conv.conm2) == pytest.approx(72.0)
+    assert conv.mass_kg == pytest.approx(panels + ring + 72.0, rel=1e-9)
+    assert conv.constrained == {g: "123456" for g in (1, 5, 9, 13, 17, 21, 25, 29)}

@@ -7,7 +7,7 @@ carrier builder (:mod:`impmob_uq.fe.user_deck`) or a hand-written analysis.
 
 Ids: GRID ids are the CalculiX node ids and element ids the element ids, so interface points are
 named by GRID id; every GRID is in the node set ``NGRID``, the grid of CONM2 ``eid`` in
-``CONM2_<eid>``. Helper nodes (beam mid-nodes, CONM2 point-mass clusters, rigid-body rotation
+``CONM2_<eid>``; the shells, bars and rods are in the element set ``ESTRUCT`` (for body loads). Helper nodes (beam mid-nodes, CONM2 point-mass clusters, rigid-body rotation
 nodes) get ids above the largest GRID id and are listed in ``NAUX``.
 
 Card mapping (the deck's units are stated by the user; PARAM,WTMASS multiplies every mass term):
@@ -21,8 +21,10 @@ GRID (CP, CD, PS)   ``*NODE`` at the basic-frame position; PS -> ``*BOUNDARY``. 
                     Springs and bushes on a node with a non-basic CD are refused. Results
                     (``*NODE PRINT``) stay in the basic frame for every other node.
 CQUAD4 / CTRIA3     S4 / S3 (never S4R: it hourglasses). Element thicknesses T1..Ti equal.
-PSHELL              ``*SHELL SECTION`` (thickness, ZOFFS as OFFSET); MID2 must be MID1 with
-                    12I/T^3 = 1 (a homogeneous plate); NSM added to the section's density.
+PSHELL              ``*SHELL SECTION`` (thickness, ZOFFS as OFFSET); NSM added to the section's
+                    density. With 12I/T^3 != 1 (a sandwich) or a MID2 of another modulus: the
+                    homogeneous shell with the same membrane and bending stiffness and mass
+                    (t = T sqrt(b), E = E1 / sqrt(b), b = 12I/T^3 E2 / E1).
 CBAR / CBEAM        B32R (a mid-node is added) with ``*BEAM SECTION``; PBARL/PBEAML BAR ->
 PBAR(L) PBEAM(L)    RECT, ROD -> CIRC (diameters), TUBE -> PIPE, BOX -> BOX (checked against pyNastran's
                     I1, I2); PBAR/PBEAM -> the RECT with the same I1, I2 and the density
@@ -41,7 +43,8 @@ RBE2                ``*RIGID BODY`` (REF NODE = independent grid) when CM holds 
                     other CM: ``*EQUATION`` for coincident grids.
 RBE3                ``*EQUATION``: the reference translations (REFC 1, 2, 3) are the rows of
                     the weighted least-squares rigid fit of the dependent translations
-                    (Nastran's RBE3 definition).
+                    (Nastran's RBE3 definition); zero-stiffness SPRING1s make the reference a
+                    node of an element (CalculiX's matrix pattern; an interface point).
 SPC / SPC1 / SPCADD ``*BOUNDARY`` for the set the case control selects (enforced values
                     are modal-analysis zeros).
 MAT1                ``*ELASTIC`` (E, nu; G from them), ``*DENSITY``.
@@ -170,7 +173,8 @@ class BdfConversion:
         The CONM2 masses [kg] at their centre of gravity [m, basic frame] with their inertia
         tensor about that centre [kg m^2, basic frame].
     mass_kg : float
-        Total mass of the converted model [kg]: elements (density, NSM) and CONM2s.
+        Total mass of the converted model [kg]: elements (density, NSM) and CONM2s (unless
+        skipped).
     structural_mass_kg : float
         Mass of the elements alone [kg].
     grid_ids : tuple of int
@@ -319,6 +323,8 @@ class _Converter:
         self.rigid_lines: list[str] = []
         self.rbe2_ref_rot: dict[int, int] = {}
         self._elsets: set[str] = set()
+        self.pattern_nodes: set[int] = set()
+        self.struct_eids: list[int] = []  # shells, bars, rods: the ESTRUCT element set
         self.written_eids: set[int] = set(model.elements) - {e for e, el in model.elements.items()
                                                              if el.type in ("CELAS1", "CELAS2", "CBUSH")}
         self.next_eid = max(list(model.elements) + list(model.masses) + list(model.rigid_elements) + [0]) + 1
@@ -341,13 +347,18 @@ class _Converter:
         node = self.m.nodes.get(nid)
         return int(node.cd or 0) if node is not None else 0
 
-    def material(self, mid: int, extra_mass_per_volume: float = 0.0, rho_scale: float = 1.0) -> str:
-        """Name of a CalculiX material for MAT1 ``mid`` with its density adjusted (SI)."""
+    def _mat1(self, mid: int):
         mat = self.m.materials.get(mid)
         if mat is None:
             raise InputError(f"material {mid}: referenced but not defined")
         if mat.type != "MAT1":
             raise BdfCardError(f"material {mid} is a {mat.type}; the converter translates MAT1 only")
+        return mat
+
+    def material(self, mid: int, extra_mass_per_volume: float = 0.0, rho_scale: float = 1.0,
+                 e_scale: float = 1.0) -> str:
+        """Name of a CalculiX material for MAT1 ``mid`` with its density (and modulus) adjusted (SI)."""
+        mat = self._mat1(mid)
         e = mat.e
         nu = mat.nu
         if e is None or e <= 0:
@@ -356,13 +367,13 @@ class _Converter:
             nu = e / (2 * mat.g) - 1.0
         rho = (mat.rho or 0.0) * self.mass_unit / self.L**3
         rho = rho * rho_scale + extra_mass_per_volume
-        key = (mid, round(rho, 12))
+        key = (mid, round(rho, 12), round(e_scale, 12))
         for name, k in self.materials.items():
             if k[0] == key:
                 return name
         same = sum(1 for k in self.materials.values() if k[0][0] == mid)
         name = f"M{mid}" if same == 0 else f"M{mid}_{same + 1}"
-        self.materials[name] = (key, e * self.us.stress_pa, nu, rho)
+        self.materials[name] = (key, e * e_scale * self.us.stress_pa, nu, rho)
         if mat.ge:
             self._note_once("MAT1 GE (structural damping) is not converted; damping is set by the study")
         return name
@@ -425,15 +436,26 @@ class _Converter:
             prop = self.m.properties[pid]
             if prop.mid1 is None:
                 raise BdfCardError(f"PSHELL {pid}: no MID1 (membrane material); a bending-only shell is not converted")
-            if prop.mid2 not in (None, prop.mid1) or prop.mid2 is None or abs(float(prop.twelveIt3) - 1.0) > 1e-9:
-                raise BdfCardError(
-                    f"PSHELL {pid}: MID2 = {prop.mid2!r}, 12I/T^3 = {prop.twelveIt3!r}; the converter needs "
-                    f"MID2 = MID1 ({prop.mid1}) and 12I/T^3 = 1 (a homogeneous plate)")
+            if prop.mid2 is None or prop.mid2 == -1:
+                raise BdfCardError(f"PSHELL {pid}: MID2 = {prop.mid2!r} (no bending stiffness, or plane strain); the "
+                                   "converter needs a bending material")
             if prop.mid4 is not None:
                 raise BdfCardError(f"PSHELL {pid}: MID4 (membrane-bending coupling) is not converted")
-            t_m = t * self.L
+            # bending stiffness over membrane stiffness, relative to a homogeneous plate of thickness T
+            e1, e2 = (self._mat1(m).e for m in (prop.mid1, prop.mid2))
+            bend = float(prop.twelveIt3 if prop.twelveIt3 is not None else 1.0) * e2 / e1
+            if bend <= 0:
+                raise BdfCardError(f"PSHELL {pid}: 12I/T^3 = {prop.twelveIt3!r}; expected > 0")
+            scale = math.sqrt(bend)  # equivalent shell: t_eq = T sqrt(b), E_eq = E1 / sqrt(b)
+            if abs(bend - 1.0) > 1e-9:
+                self._note_once(f"PSHELL {pid}: 12I/T^3 = {prop.twelveIt3:g} with MID2 = {prop.mid2} -> the equivalent "
+                                f"homogeneous shell with the same membrane and bending stiffness and mass "
+                                f"(t = {scale:.4g} T, E = E1 / {scale:.4g}; Poisson's ratio of MID1)")
+            t_m = t * self.L * scale
             nsm = float(prop.nsm or 0.0) * self.mass_unit / self.L**2
-            mat = self.material(prop.mid1, extra_mass_per_volume=nsm / t_m)
+            rho1 = (self._mat1(prop.mid1).rho or 0.0) * self.mass_unit / self.L**3
+            mat = self.material(prop.mid1, rho_scale=0.0, e_scale=1.0 / scale,
+                                extra_mass_per_volume=(rho1 * t * self.L + nsm) / t_m)
             rho = self.materials[mat][3]
             ctype = "S4" if etype == "CQUAD4" else "S3"
             nn = 4 if etype == "CQUAD4" else 3
@@ -442,6 +464,7 @@ class _Converter:
             for el in els:
                 nodes = [int(n) for n in el.node_ids]
                 rows.append([el.eid] + nodes)
+                self.struct_eids.append(el.eid)
                 self.rot_nodes.update(nodes)
                 xs = np.array([self.pos(n) for n in nodes])
                 if nn == 4:
@@ -451,7 +474,7 @@ class _Converter:
                 self.structural_mass += area * rho * t_m
             self.elem_counts[ctype] += len(rows)
             self.blocks.append("\n".join(_lines(f"*ELEMENT, TYPE={ctype}, ELSET={elset}", rows)))
-            off = "" if zoff == 0 else f", OFFSET={_fmt(zoff / t)}"
+            off = "" if zoff == 0 else f", OFFSET={_fmt(zoff * self.L / t_m)}"
             self.blocks.append(f"*SHELL SECTION, ELSET={elset}, MATERIAL={mat}{off}\n{_fmt(t_m)}")
         if groups:
             self._note_once("PSHELL: CQUAD4 -> S4, CTRIA3 -> S3 (CalculiX expands them to bricks: transverse shear "
@@ -562,6 +585,7 @@ class _Converter:
             for el, ga, gb, xa, xb, length in items:
                 mid_node = self.aux(0.5 * (xa + xb))
                 rows.append([el.eid, ga, mid_node, gb])
+                self.struct_eids.append(el.eid)
                 self.rot_nodes.update((ga, gb))
                 self.structural_mass += mass_per_length * length
             self.elem_counts["B32R"] += len(rows)
@@ -593,6 +617,7 @@ class _Converter:
             for el in els:
                 n1, n2 = (int(n) for n in el.node_ids)
                 rows.append([el.eid, n1, n2])
+                self.struct_eids.append(el.eid)
                 self.structural_mass += rho * a_m2 * np.linalg.norm(self.pos(n2) - self.pos(n1))
             self.elem_counts["T3D2"] += len(rows)
             self.blocks.append("\n".join(_lines(f"*ELEMENT, TYPE=T3D2, ELSET={elset}", rows)))
@@ -749,6 +774,7 @@ class _Converter:
                                  "(collinear or too few)") from None
         self.rbe3_of_ref[ref] = eid
         self.rbe3_fit[eid] = (ref, x0, rows, fit)
+        self._pattern_springs(ref)  # the reference is then a node of an element (an interface point)
         for c in needed:
             if c > 3:
                 continue
@@ -767,7 +793,7 @@ class _Converter:
         self.equations.append(_equation_lines(terms))
 
     # ----------------------------------------------------------------- masses
-    def masses(self) -> None:
+    def masses(self, keep: bool = True) -> None:
         for eid in sorted(self.m.masses):
             cm = self.m.masses[eid]
             if cm.type != "CONM2":
@@ -787,6 +813,8 @@ class _Converter:
                 cg = x_grid + rot @ X * self.L
             inertia_si = rot @ inertia @ rot.T * self.mass_unit * self.L**2
             self.conm2_out.append((eid, grid, m_si, cg, inertia_si))
+            if not keep:
+                continue
             if m_si <= 0:
                 if np.any(inertia_si != 0):
                     raise InputError(f"CONM2 {eid}: inertia without mass; expected a mass > 0")
@@ -795,8 +823,6 @@ class _Converter:
             pts = _cluster(m_si, inertia_si)
             if len(pts) == 1 and np.linalg.norm(offset) <= 1e-12 * max(1.0, np.linalg.norm(x_grid)):
                 self._mass_element(eid, grid, m_si)
-                if grid in self.rbe3_of_ref:
-                    self._pattern_springs(grid)
                 continue
             if grid in self.rbe2_of_grid:
                 rbe = self.rbe2_of_grid[grid]
@@ -818,14 +844,22 @@ class _Converter:
                     f"CONM2 {eid}: offset {np.round(offset, 9).tolist()} m / inertia on GRID {grid}, which is neither "
                     "an RBE2 grid nor an RBE3 reference; CalculiX point masses carry no rotations: attach the mass to "
                     "an RBE2 or RBE3")
-        if self.conm2_out:
+        if self.conm2_out and not keep:
+            self._note_once(f"CONM2 x{len(self.conm2_out)} left out (conm2='skip'): their grids are in the node sets "
+                            "CONM2_<eid>, their masses in BdfConversion.conm2 (units to attach there)")
+        elif self.conm2_out:
             self._note_once("CONM2 with offset or inertia: six point masses (same mass, CG and inertia tensor) tied "
                             "to the grid's RBE2 rigid body or RBE3 fit")
 
     def _pattern_springs(self, node) -> None:
         """Zero-stiffness SPRING1 on x, y, z of a mass node whose DOFs are ``*EQUATION``-dependent:
         CalculiX builds the matrix pattern from stiffness elements, and without them the mass of
-        an MPC-dependent node falls outside it (``*ERROR in add_sm_ei: coefficient should be 0``)."""
+        an MPC-dependent node falls outside it (``*ERROR in add_sm_ei: coefficient should be 0``).
+        Every RBE3 reference gets them too, so that it is a node of an element (an interface point
+        for the deck carrier builder)."""
+        if node in self.pattern_nodes:
+            return
+        self.pattern_nodes.add(node)
         for c in (1, 2, 3):
             elset = self._unique_elset(f"ZERO{node}_{c}")
             self.blocks.append(f"*ELEMENT, TYPE=SPRING1, ELSET={elset}\n{self.take_eid(None)}, {node}\n"
@@ -925,6 +959,10 @@ class _Converter:
         for name, (key, e, nu, rho) in self.materials.items():
             out.append(f"*MATERIAL, NAME={name}\n*ELASTIC\n{_fmt(e)}, {_fmt(nu)}\n*DENSITY\n{_fmt(rho)}")
         out += body_blocks
+        if self.struct_eids:
+            ids = sorted(self.struct_eids)
+            out.append("*ELSET, ELSET=ESTRUCT")
+            out += [", ".join(str(e) for e in ids[k:k + 12]) for k in range(0, len(ids), 12)]
         for eq in self.equations:
             out.append("*EQUATION")
             out += eq
@@ -979,7 +1017,11 @@ def read_bdf(bdf_path: str | os.PathLike):
     return model
 
 
-def convert_bdf(bdf_path: str | os.PathLike, out_dir: str | os.PathLike, *, units: str) -> BdfConversion:
+CONM2_MODES = ("mass", "skip")
+
+
+def convert_bdf(bdf_path: str | os.PathLike, out_dir: str | os.PathLike, *, units: str,
+                conm2: str = "mass") -> BdfConversion:
     """Convert a Nastran deck to a CalculiX model deck in SI (see the module docstring).
 
     Parameters
@@ -992,6 +1034,11 @@ def convert_bdf(bdf_path: str | os.PathLike, out_dir: str | os.PathLike, *, unit
     units : str
         The deck's unit system, one of :data:`UNIT_SYSTEMS` (e.g. ``"in-lbf-s"``,
         ``"mm-N-t"``); PARAM,WTMASS is applied on top.
+    conm2 : {"mass", "skip"}
+        ``"mass"``: the CONM2s are converted (masses of the model). ``"skip"``: they are left
+        out of the CalculiX deck (the carrier without its boxes, which become equipment units
+        at their grids); they are still listed in :attr:`BdfConversion.conm2` and their grids
+        in the node sets ``CONM2_<eid>``.
 
     Returns
     -------
@@ -1006,6 +1053,8 @@ def convert_bdf(bdf_path: str | os.PathLike, out_dir: str | os.PathLike, *, unit
         Unreadable deck, unknown units, inconsistent data.
     """
     us = unit_system(units)
+    if conm2 not in CONM2_MODES:
+        raise InputError(f"conm2: {conm2!r}; expected one of {CONM2_MODES}")
     path = Path(bdf_path)
     model = read_bdf(path)
     conv = _Converter(model, us, path.name)
@@ -1015,7 +1064,7 @@ def convert_bdf(bdf_path: str | os.PathLike, out_dir: str | os.PathLike, *, unit
     conv.bars()
     conv.rods()
     conv.rbe()
-    conv.masses()
+    conv.masses(keep=conm2 == "mass")
     conv.springs()
     conv.rigid_bodies()
     constrained = conv.constraints()
@@ -1025,7 +1074,7 @@ def convert_bdf(bdf_path: str | os.PathLike, out_dir: str | os.PathLike, *, unit
     inp = out / f"{path.stem}.inp"
     inp.write_text(text)
     grid_ids = tuple(sorted(conv.nodes_out))
-    conm2_mass = sum(c[2] for c in conv.conm2_out)
+    conm2_mass = sum(c[2] for c in conv.conm2_out) if conm2 == "mass" else 0.0
     if conv.wtmass != 1.0:
         conv.notes.append(f"PARAM,WTMASS = {conv.wtmass:g} applied to every mass term")
     return BdfConversion(
