@@ -303,6 +303,13 @@ def test_npz_and_csv_deliveries_read_back(tmp_path):
              boundary_dofs=np.array(cb.boundary_dofs))
     got = read_craig_bampton_npz(tmp_path / "cb.npz")
     assert got.boundary_dofs == cb.boundary_dofs and np.array_equal(got.coupling_mass, cb.coupling_mass)
+    # the participation factors and K_qq instead of M_bq and the frequencies
+    np.savez(tmp_path / "cb2.npz", boundary_mass=cb.boundary_mass, participation=cb.coupling_mass.T,
+             modal_stiffness=np.diag((2 * np.pi * cb.modal_frequency_hz) ** 2),
+             boundary_stiffness=cb.boundary_stiffness)
+    got = read_craig_bampton_npz(tmp_path / "cb2.npz")
+    assert np.array_equal(got.coupling_mass, cb.coupling_mass) and got.boundary_dofs[0] == "b1"
+    assert np.allclose(got.modal_frequency_hz, cb.modal_frequency_hz, rtol=1e-14)
     # the full reduced matrices as labelled CSV, boundary first then q1..q8
     nq = cb.n_modes
     Kr = sla.block_diag(cb.boundary_stiffness, np.diag((2 * np.pi * cb.modal_frequency_hz) ** 2))

@@ -11,8 +11,10 @@ given, for the rigid-body modes and checks.
   GRID and CORD2R cards (read by pyNastran) give each boundary grid's position and output frame.
   Boundary DOF names are ``"<grid>.<dir>"`` (``"20110010.z"``), otherwise ``"b1"``, ``"b2"``, ...
 * NPZ (:func:`read_craig_bampton_npz`): arrays ``boundary_mass`` (b, b), ``coupling_mass``
-  (b, n_q), ``modal_frequency_hz`` (n_q,), optional ``boundary_stiffness`` (b, b) and
-  ``boundary_dofs`` (b,) strings; or the full ``stiffness`` and ``mass`` with ``n_boundary``.
+  (b, n_q) or ``participation`` (n_q, b, its transpose), ``modal_frequency_hz`` (n_q,) or
+  ``modal_stiffness`` (diag(omega_q^2), (n_q,) or (n_q, n_q)), optional ``boundary_stiffness``
+  (b, b) and ``boundary_dofs`` (b,) strings; or the full ``stiffness`` and ``mass`` with
+  ``n_boundary``.
 * CSV (:func:`read_craig_bampton_csv`): the full reduced mass and stiffness, one square matrix
   per file with a header row of DOF names and the same names in a first column ``dof``;
   boundary DOFs first, modal coordinates named ``q1``, ``q2``, ... (the split).
@@ -256,10 +258,20 @@ def read_craig_bampton_npz(path, *, drop_empty: bool = True) -> CraigBamptonMode
     if {"stiffness", "mass", "n_boundary"} <= set(data):
         return CraigBamptonModel.from_matrices(data["stiffness"], data["mass"], int(data["n_boundary"]), dofs,
                                                drop_empty=drop_empty, source=path.name)
+    # aliases: the participation factors L = M_qb (n_q, b) for M_bq, K_qq = diag(omega_q^2) for the frequencies
+    if "coupling_mass" not in data and "participation" in data:
+        data["coupling_mass"] = np.asarray(data.pop("participation"), dtype=float).T
+    if "modal_frequency_hz" not in data and "modal_stiffness" in data:
+        kq = np.asarray(data.pop("modal_stiffness"), dtype=float)
+        kq = np.diag(kq) if kq.ndim == 2 else kq
+        if np.any(kq <= 0):
+            raise InputError(f"{where}: modal_stiffness holds values <= 0; expected omega_q^2 > 0 [rad^2/s^2]")
+        data["modal_frequency_hz"] = np.sqrt(kq) / (2 * np.pi)
     need = ("boundary_mass", "coupling_mass", "modal_frequency_hz")
     missing = [k for k in need if k not in data]
     if missing:
-        raise InputError(f"{where}: lacks array(s) {missing}; holds {sorted(data)}; expected {list(need)} (optionally "
+        raise InputError(f"{where}: lacks array(s) {missing}; holds {sorted(data)}; expected {list(need)} (or "
+                         "participation for coupling_mass, modal_stiffness for modal_frequency_hz; optionally "
                          "boundary_stiffness, boundary_dofs), or stiffness, mass and n_boundary")
     mbb = data["boundary_mass"]
     if dofs is None:
