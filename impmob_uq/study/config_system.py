@@ -834,6 +834,7 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
                     units.append(s.builder.build(carrier))
                 except InputError as exc:
                     problems.add(s.path, str(exc))
+                notes += [f"units.{s.name}: {n}" for n in getattr(s.builder, "notes", ())]
                 continue
             if s.dof not in carrier.dof_labels:
                 problems.add(f"{s.path}.dof", f"{s.dof!r} is not a carrier DOF{suggest(s.dof, carrier.dof_labels)}; "

@@ -55,6 +55,29 @@ class LevelsResult:
     messages: tuple = ()
 
 
+def level_channels(unit, direction: str | None = None):
+    """The channels a unit's levels are derived from: ``(dof, accel, force, free_accel)`` keys
+    of :meth:`~impmob_uq.solver.Channels.index`.
+
+    * a unit on one point: its first interface DOF (the test axis of a one-DOF unit);
+    * a unit on several feet (rigid base, ``attachment``): its reference point, the base motion a
+      shaker test imposes on the unit, along the base-input ``direction`` when the unit has that
+      translation (else its first reference translation); the bare-carrier channel is the first
+      foot DOF along the same axis (the carrier at the unit's footprint without the unit).
+    """
+    if unit.attachment is None:
+        dof = unit.interface_dofs[0]
+        return (dof, *({"unit": unit.name, "quantity": q, "dof": dof} for q in ("accel", "force", "free_accel")))
+    refs = list(unit.reference_dofs)
+    trans = [d for d in refs if d.rsplit(".", 1)[-1] in ("x", "y", "z")] or refs
+    dof = next((d for d in trans if d.rsplit(".", 1)[-1] == direction), trans[0])
+    axis = dof.rsplit(".", 1)[-1]
+    foot = next((d for d in unit.interface_dofs if d.rsplit(".", 1)[-1] == axis), unit.interface_dofs[0])
+    return (dof, {"unit": unit.name, "quantity": "ref_accel", "dof": dof},
+            {"unit": unit.name, "quantity": "ref_force", "dof": dof},
+            {"unit": unit.name, "quantity": "free_accel", "dof": foot})
+
+
 def _unit_levels(f, acc, frc, free, modal, nominal, lv_kw, mt_kw):
     """The envelopes of one unit: its levels (Eqs. of levels/qualification) and margins against
     the blanket practice (levels/margins); the costly part of the stage, run per unit.
@@ -110,10 +133,11 @@ def compute_levels(study, mc_run, nominal, n_jobs: int = 1) -> LevelsResult:
 
     options = env["envelope"]
     keys, jobs = [], []
+    direction = next((src.location for src in study.system.excitation.sources if src.kind == "base"), None)
     for u in study.system.units:
-        dof = u.interface_dofs[0]
-        acc, frc, free = ({"unit": u.name, "quantity": q, "dof": dof} for q in ("accel", "force", "free_accel"))
-        modal = {m: samples(unit=u.name, quantity="modal", mode=m) for m in u.mode_labels} if s.modal else None
+        dof, acc, frc, free = level_channels(u, direction)
+        modal = ({m: samples(unit=u.name, quantity="modal", mode=m) for m in u.mode_labels}
+                 if s.modal and u.n_modes else None)
         if modal is not None and any(v is None for v in modal.values()):
             modal = None
         lv_kw = dict(unit_name=u.name, statistic=s.statistic, method=s.statistic_method, margin_db=s.margin_db,
@@ -172,7 +196,11 @@ def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -
             row["blanket_grms"] = first["grms_g"]
             row["overtest_db"] = 20 * np.log10(first["grms_g"] / a.qualification_rms)
         row["undercovers"] = bool(mt.undercovers)
-        if s.force_limits and lv.force is not None:
+        if s.force_limits and lv.force is not None and (u.attachment is not None or not u.n_modes):
+            forces.append({"unit": u.name, "error": "force limits not derived: the two-DOF method needs a unit "
+                           "with modes on one interface point (this unit is " + (
+                               "on several feet)" if u.attachment is not None else "measured, without modes)")})
+        elif s.force_limits and lv.force is not None:
             try:
                 fl = derive_force_limits(f, lv, u, basis="qualification",
                                          carrier_frequency_hz=np.asarray(car.natural_frequency_hz),
@@ -210,7 +238,7 @@ def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -
                              slopes_db_oct=s.trade_slopes_db_oct, n_jobs=study.run.n_jobs)
             tr.insert(0, "unit", u.name)
             tables[f"levels/trade_{_safe(u.name)}"] = tr
-        if s.load_factors:
+        if s.load_factors and u.n_modes:
             load_factors.extend(_load_factor_rows(study, u, f, samples, nom, mt))
         summary.append(row)
     if excess:
@@ -256,16 +284,17 @@ def _load_factor_rows(study, u, f, samples, nom, mt):
     s = study.levels
     rows = []
     blanket = next((spec for name, spec in mt.comparison_specs.items() if name.startswith("blanket")), None)
-    for i, dof in enumerate(u.interface_dofs):
-        acc = samples(unit=u.name, quantity="accel", dof=dof)
+    qa, qf = ("accel", "force") if u.attachment is None else ("ref_accel", "ref_force")
+    for i, dof in enumerate(u.interface_dofs if u.attachment is None else u.reference_dofs):
+        acc = samples(unit=u.name, quantity=qa, dof=dof)
         if acc is None:
             continue
-        frc = samples(unit=u.name, quantity="force", dof=dof)
+        frc = samples(unit=u.name, quantity=qf, dof=dof)
         pm = primary_mode(u, i)
         q = 0.5 / pm.damping_ratio if pm.damping_ratio > 0 else float("inf")
         lf = dict(total_mass_kg=pm.total_mass_kg, f0_hz=pm.frequency_hz, q=q)
         per_sample = load_factor_samples(f, acc, frc, **lf)
-        na, nf = nom(unit=u.name, quantity="accel", dof=dof), nom(unit=u.name, quantity="force", dof=dof)
+        na, nf = nom(unit=u.name, quantity=qa, dof=dof), nom(unit=u.name, quantity=qf, dof=dof)
         nominal = (load_factor_samples(f, na[None, :], None if nf is None else nf[None, :], **lf)
                    if na is not None else {k: [np.nan] for k in LOAD_FACTOR_QUANTITIES})
         mac = (mass_acceleration_curve(pm.total_mass_kg, s.mass_acceleration_curve)

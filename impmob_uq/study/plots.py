@@ -277,9 +277,17 @@ def plot_psd_bands(results, channel: str, out_path, *, show_specs=True) -> Path 
 
 
 def _accel_channel(res: ResultsFolder, unit: str):
+    """The unit's level channel: from summary.csv (a unit on feet: its reference point), else its
+    first ``<unit>/accel/`` channel."""
     pct = res.frame("psd_percentiles")
     if pct is None or "channel" not in pct:
         return None
+    names = set(pct["channel"].astype(str))
+    summ = res.frame("summary")
+    if summ is not None and {"unit", "channel"} <= set(summ.columns):
+        hit = [str(c) for u, c in zip(summ["unit"], summ["channel"]) if str(u) == unit and str(c) in names]
+        if hit:
+            return hit[0]
     for c in dict.fromkeys(pct["channel"].astype(str)):
         if c.startswith(f"{unit}/accel/"):
             return c
@@ -698,7 +706,14 @@ def coupled_vs_bare_channels(results, unit: str) -> tuple[str, str] | None:
     coupled = _accel_channel(res, unit)
     if coupled is None:
         return None
-    bare = coupled.replace(f"{unit}/accel/", f"{unit}/free_accel/", 1)
+    if f"{unit}/accel/" in coupled:
+        bare = coupled.replace(f"{unit}/accel/", f"{unit}/free_accel/", 1)
+    else:  # a unit on feet: its reference point against the bare carrier at its first foot on that axis
+        axis = coupled.rsplit(".", 1)[-1]
+        frees = [c for c in (res.channels() or []) if c.startswith(f"{unit}/free_accel/") and c.endswith(f".{axis}")]
+        if not frees:
+            return None
+        bare = frees[0]
     have_bare = (pct is not None and _rows(pct, "channel", bare) is not None) or (nom is not None and bare in nom)
     return (coupled, bare) if have_bare else None
 

@@ -32,6 +32,10 @@ from .load_cases import run_load_cases
 from .result import StudyResult
 
 BAND_FRACTIONS = {"third_octave": 3, "sixth_octave": 6, "octave": 1}
+#: channels whose per-sample PSDs the Monte Carlo run keeps (envelopes, levels) and whose band
+#: mean squares the Sobol' run keeps; the reference point of a unit on feet is one of them
+PSD_QUANTITIES = ("accel", "force", "modal", "free_accel", "ref_accel", "ref_force")
+BAND_QUANTITIES = ("accel", "force", "ref_accel", "ref_force")
 
 
 def run_study(
@@ -136,7 +140,8 @@ def _reduction(study, key):
     """What the workers keep: PSDs (envelopes, levels) and the bare-carrier channels (blanket
     practice) for Monte Carlo only, band mean squares for Sobol."""
     return Reduction(keep_psd=(key == "monte_carlo"), band_edges_hz=_bands(study)[0] if key == "sobol" else None,
-                     include_free=(key == "monte_carlo"))
+                     include_free=(key == "monte_carlo"), psd_quantities=PSD_QUANTITIES,
+                     band_quantities=BAND_QUANTITIES)
 
 
 def _preflight(study, settings, execution, chunk_dir) -> None:

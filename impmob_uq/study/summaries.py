@@ -23,6 +23,7 @@ from ..stats.tolerance import (
     normal_prediction_limit,
     normal_tolerance_limit,
 )
+from .levels_stage import level_channels
 
 
 def _level_name(p: float) -> str:
@@ -327,8 +328,9 @@ def summary_table(study, tables, nominal) -> pd.DataFrame:
     sob = tables.get("sobol_rms")
     mor = tables.get("morris")
     levels = tables.get("levels_summary")
+    direction = next((src.location for src in study.system.excitation.sources if src.kind == "base"), None)
     for u in study.system.units:
-        j = channels.index(u.name, "accel", u.interface_dofs[0])
+        j = channels.index(**level_channels(u, direction)[1])  # the channel the unit's levels come from
         c = channels.names[j]
         row = {"unit": u.name, "channel": c, "nominal_grms": float(rms[j])}
         if stats is not None:
