@@ -143,6 +143,7 @@ def axes_result(tmp_path_factory):
     return tmp, study, run_study(study, quiet=True)
 
 
+@pytest.mark.slow
 def test_each_axis_equals_the_direct_assembled_solve(axes_result):
     _, study, result = axes_result
     assert isinstance(result, LoadCasesResult) and list(result.cases) == ["x", "y", "z"]
@@ -160,6 +161,7 @@ def test_each_axis_equals_the_direct_assembled_solve(axes_result):
     assert len({round(v, 6) for v in g}) == 3
 
 
+@pytest.mark.slow
 def test_a_case_equals_the_study_with_one_excitation(axes_result, tmp_path):
     tmp, study, result = axes_result
     single = tmp_path / "single.toml"
@@ -170,6 +172,7 @@ def test_a_case_equals_the_study_with_one_excitation(axes_result, tmp_path):
     assert a.equals(b)  # same samples, same input: identical statistics
 
 
+@pytest.mark.slow
 def test_folder_and_side_by_side_report(axes_result, tmp_path):
     _, study, result = axes_result
     folder = write_results(result, tmp_path, report=True, quiet=True)
@@ -203,8 +206,21 @@ def test_bad_load_cases_are_refused_with_every_problem(tmp_path):
         load_study(both, base_dir=tmp_path)
 
 
+@pytest.mark.slow
 def test_for_load_case_names_a_known_case(axes_result):
     _, study, _ = axes_result
     assert study.for_load_case("z").system.excitation.sources[0].location == "z"
     with pytest.raises(InputError, match="not a load case"):
         study.for_load_case("q")
+
+
+@pytest.mark.slow
+def test_report_command_rebuilds_the_side_by_side_report(axes_result, tmp_path):
+    _, study, result = axes_result
+    folder = write_results(result, tmp_path, report=False, quiet=True)
+    assert not (folder / "report.html").exists()
+    from impmob_uq.study.report import build_report
+
+    html, md = build_report(folder)
+    assert html == folder / "report.html" and "| unit | x | y | z |" in md.read_text()
+    assert "load cases: x (along x, 6.29 grms), y (along y, 9.95 grms), z (along z, 4.45 grms)" in study.describe()

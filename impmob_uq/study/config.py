@@ -221,6 +221,9 @@ class Study(StudyIdentity):
             f"designs: {runs}",
             f"provenance: {provenance_counts(self.provenance)}",
         ]
+        if self.load_cases:
+            lines.append("load cases: " + ", ".join(
+                f"{c.name} (along {c.direction}, {c.spec.grms() * c.scale**0.5:.3g} grms)" for c in self.load_cases))
         return "\n".join(lines + [f"note: {n}" for n in self.notes])
 
 

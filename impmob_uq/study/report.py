@@ -1112,6 +1112,11 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
             raise InputError(f"results folder {str(root)!r} has no manifest.json; expected a folder written by "
                              "'impmob-uq run' (docs/results_folder.md)")
         res = _plots.ResultsFolder(root)
+        if res.manifest().get("kind") == "uq-load-cases":  # a study with load cases: the axes side by side
+            from .report_load_cases import build_load_cases_report
+
+            paths = build_load_cases_report(root, quiet=quiet)
+            return paths[-1], paths[-2]
     else:
         res = _plots.as_results(results)
         root = res.path
