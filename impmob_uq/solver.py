@@ -420,7 +420,7 @@ def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx, attachmen
     return h_force, h_accel, a0, h_unit
 
 
-def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None):
+def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None, stop_after=None):
     """The same quantities from the fused numba kernel (:mod:`impmob_uq.physics.fused`)."""
     lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in units])
     S = int(np.prod(lead)) if lead else 1
@@ -449,7 +449,8 @@ def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_req
     qq = np.stack([np.broadcast_to(q, (sq, n, p)) for q in qs], axis=-1)
     grf = None if g_res_factor is None else flat(np.asarray(g_res_factor), (len(omega),))
     hf, hu, a0, hm, psd = fused_transfer_functions(omega, wn**2, dc1, dc0, pp, gres, qq, rr, list(units), idx,
-                                                   psd_request=psd_request, gres_factor=grf)
+                                                   psd_request=psd_request, gres_factor=grf,
+                                                   **({} if stop_after is None else {"stop_after": stop_after}))
     if psd is not None:
         return None, None, None, None, psd.reshape(lead + psd.shape[1:])
     shape = lead + hf.shape[1:]
