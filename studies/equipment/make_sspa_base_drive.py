@@ -30,6 +30,7 @@ def main() -> Path:
     noise = 0.01 * (rng.normal(size=m.shape) + 1j * rng.normal(size=m.shape)) / np.sqrt(2)
     frf = FrfMatrix(F_HZ, m * (1 + noise), ("z",), "apparent_mass", "synthetic")
     return write_frf_csv(OUT, frf, header=(
+        "provenance: synthetic: Table 2 model of SSPA-A (paper) with 1 % complex noise, no test behind it\n"
         "SYNTHETIC apparent mass [kg] along z of SSPA-A from a base-drive test that was never run:\n"
         "Eq. 16 of its Table 2 model (1099 Hz, 3.19 kg effective of 3.8 kg, Q = 20) with 1 % complex\n"
         "noise (seed 1099); written by studies/equipment/make_sspa_base_drive.py"))
