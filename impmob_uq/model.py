@@ -383,11 +383,15 @@ class Carrier:
                 raise InputError(f"carrier.surface: {type(self.surface).__name__}; expected a CarrierSurface")
             if self.surface.n_modes != n:
                 raise ShapeError(f"carrier.surface.mode_shapes: {self.surface.n_modes} modes; the carrier has {n}")
-        # effective masses of a single sample must not exceed the carrier mass
+        # effective masses of a single sample must not exceed the carrier mass, along every
+        # translational base direction (a rotational one, rx/ry/rz, is an inertia [kg m^2])
         meff = np.sum(lnr**2, axis=-2)
-        if np.any(meff > 1.0001 * m):
+        labels = self.direction_labels or ()
+        trans = np.array([not str(d).startswith("r") for d in labels] if len(labels) == meff.shape[-1]
+                         else [True] * meff.shape[-1])
+        if np.any(meff[..., trans] > 1.0001 * m):
             raise InputError(
-                f"carrier.participation: total effective mass {float(np.max(meff)):.6g} kg exceeds "
+                f"carrier.participation: total effective mass {float(np.max(meff[..., trans])):.6g} kg exceeds "
                 f"carrier.mass_kg = {m:.6g} kg; expected sum(L_nr^2) <= mass"
             )
 

@@ -224,3 +224,13 @@ def test_report_command_rebuilds_the_side_by_side_report(axes_result, tmp_path):
     html, md = build_report(folder)
     assert html == folder / "report.html" and "| unit | x | y | z |" in md.read_text()
     assert "load cases: x (along x, 6.29 grms), y (along y, 9.95 grms), z (along z, 4.45 grms)" in study.describe()
+
+
+def test_carrier_mass_check_is_on_the_translational_directions_only():
+    # one mode; base directions z [kg] and rx [kg m^2]: sum L^2 along rx is an inertia, which may
+    # exceed the mass in kg (here 4 kg m^2 against 1 kg), along z it may not
+    common = dict(natural_frequency_hz=[100.0], damping=[0.02], mode_shapes=[[1.0]], rigid_shapes=[[1.0], [0.5]],
+                  mass_kg=1.0, direction_labels=["z", "rx"])
+    Carrier(participation=[[0.9, 2.0]], **common)
+    with pytest.raises(InputError, match="total effective mass 1.21 kg exceeds carrier.mass_kg = 1 kg"):
+        Carrier(participation=[[1.1, 2.0]], **common)
