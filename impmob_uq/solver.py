@@ -44,7 +44,12 @@ import pandas as pd
 
 from .errors import InputError
 from .model import CoupledSystem, EquipmentUnit, dof_kind_of_label
-from .physics.coupling import constrained_transfer_functions
+from .physics.coupling import (
+    choose_solve_space,
+    constrained_transfer_functions,
+    residual_factors,
+    woodbury_transfer_functions,
+)
 from .physics.impedance import apparent_mass, modal_transmissibility
 from .physics.mobility import (
     free_interface_acceleration,
@@ -392,13 +397,15 @@ def _source_columns(car, exc):
     return cols
 
 
-def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx, attachments=None):
+def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx, attachments=None, residual=None):
     """Reference numpy path: Eqs. (13), (18)-(22), (25)-(28) with batched arrays; the constrained
     form for units with an attachment (:func:`~impmob_uq.physics.coupling.constrained_transfer_functions`).
+    ``residual = (U, s)`` (:func:`~impmob_uq.physics.coupling.residual_factors`) selects the
+    modal-space (Woodbury) solve of plain units instead of the interface-space one.
 
     Returns h_force, h_accel, a0 and the unit-DOF motion of each unit (list)."""
     h = modal_receptance(omega, car.natural_frequency_hz, car.damping, car.damping_model)
-    acc = interface_accelerance(omega, h, car.mode_shapes, g_res, g_res_factor)
+    acc = None if residual is not None else interface_accelerance(omega, h, car.mode_shapes, g_res, g_res_factor)
     cols = []
     a0_base = None
     for s in exc.sources:
@@ -412,12 +419,49 @@ def _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx, attachmen
                                                           car.force_shapes[..., j:j + 1])[..., 0])
     lead = np.broadcast_shapes(*[c.shape[:-2] for c in cols])
     a0 = np.stack([np.broadcast_to(c, lead + c.shape[-2:]) for c in cols], axis=-1)
-    if blocks:
+    if blocks and residual is not None:
+        h_force, h_accel = woodbury_transfer_functions(omega, h, car.mode_shapes, blocks, idx, a0, *residual,
+                                                       residual_factor=g_res_factor)
+        h_unit = [h_accel[..., np.asarray(ix), :] for ix in idx]
+    elif blocks:
         atts = [None] * len(blocks) if attachments is None else attachments
         h_force, h_accel, h_unit = constrained_transfer_functions(blocks, idx, atts, acc, a0)
     else:
         h_force, h_accel, h_unit = np.zeros_like(a0), a0, []
     return h_force, h_accel, a0, h_unit
+
+
+#: values of ``solve(..., solve_space=)``
+SOLVE_SPACES = ("interface", "modal")
+
+
+def _modal_residual(system, g_res, solve_space):
+    """The residual factors (U, s) when the coupled solve goes the modal (Woodbury) way, else None.
+
+    Automatic (``solve_space=None``): plain units only (no attachment), and the modal space of
+    size N = modes + rank(G_res) costs less per frequency than the interface space
+    (:func:`~impmob_uq.physics.coupling.choose_solve_space`); G_res is factorised only when
+    the modes alone would make the modal space the cheaper one.
+    """
+    if solve_space is not None and solve_space not in SOLVE_SPACES:
+        raise InputError(f"solve_space: {solve_space!r}; expected one of {SOLVE_SPACES} or None (automatic)")
+    if solve_space == "interface" or not system.units:
+        return None
+    plain = all(u.attachment is None for u in system.units)
+    if not plain:
+        if solve_space == "modal":
+            raise InputError("solve_space: 'modal' needs units without an attachment (units on feet take the "
+                             "constrained interface form); use None or 'interface'")
+        return None
+    car = system.carrier
+    idx = [system.unit_dof_indices(u.name) for u in system.units]
+    if solve_space is None and choose_solve_space(car.n_dof, car.n_modes, idx) == "interface":
+        return None
+    u, s = residual_factors(g_res)
+    r = 0 if u is None else u.shape[-1]
+    if solve_space is None and choose_solve_space(car.n_dof, car.n_modes + r, idx) == "interface":
+        return None
+    return (None, None) if u is None else (u, s)
 
 
 def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None, stop_after=None):
@@ -467,6 +511,7 @@ def solve(
     check_truncation: bool = True,
     use_compiled: bool | None = None,
     keep_paths: bool = False,
+    solve_space: str | None = None,
 ) -> CoupledResponse:
     """Coupled response of ``system`` on the grid ``f_hz`` [Hz], Eqs. (13)-(30).
 
@@ -477,6 +522,12 @@ def solve(
     An acoustic source (a pressure field on ``carrier.surface``) is solved by
     :func:`acoustic_psd` and added to the response to the other sources (uncorrelated load
     paths); ``keep_paths=True`` keeps each path's PSD (``CoupledResponse.path_psd``).
+
+    ``solve_space`` picks the space of the per-frequency solve: ``"interface"`` (k x k, k
+    interface DOFs), ``"modal"`` (Woodbury in the carrier's modes plus the static residual's
+    rank, N x N; plain units only) or ``None``: the cheaper of the two
+    (:func:`~impmob_uq.physics.coupling.choose_solve_space`). The modal form runs on numpy;
+    both give the same numbers to rounding. Not used with an acoustic source.
     """
     f = check_frequency_grid(f_hz)
     if any(s.kind == "acoustic" for s in system.excitation.sources):
@@ -500,7 +551,12 @@ def solve(
     s_in = exc.input_psd(f)  # SI
     channels = build_channels(system, include_free, include_modal)
     h_unit = None
-    if use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
+    residual = _modal_residual(system, g_res, solve_space)
+    if residual is not None:
+        blocks = [np.asarray(u.apparent_mass_matrix(omega)) for u in system.units]
+        h_force, h_accel, a0, h_unit = _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx,
+                                                       residual=residual)
+    elif use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
         request = None
         if not keep_transfer and (exc.coherence is None or len(exc.sources) == 1):
             request = PsdRequest(s_in, *_psd_columns(system, idx, channels, include_modal, include_free))

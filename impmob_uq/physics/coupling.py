@@ -136,3 +136,123 @@ def constrained_transfer_functions(apparent_mass_blocks, dof_indices, attachment
     h_accel = free_acceleration - accelerance @ h_force
     h_unit = [h_accel[..., np.asarray(ix), :] if qs is None else x[..., qs, :] for ix, qs in zip(dof_indices, q_rows)]
     return h_force, h_accel, h_unit
+
+
+# --------------------------------------------------------------------------- modal-space solve
+#: eigenvalues of G_res below this fraction of its largest |eigenvalue| are dropped from its
+#: factorisation (their share of A_c is below this times the residual's own share)
+RESIDUAL_RANK_RTOL = 1e-13
+
+
+def residual_factors(g_res, rtol: float = RESIDUAL_RANK_RTOL):
+    """Rank-revealing factorisation of the static residual, ``G_res ~ U diag(s) U^T``.
+
+    Eigen-decomposition of the symmetric ``G_res`` (once per solve); the eigenpairs with
+    ``|s| > rtol max|s|`` are kept, the same count r for every sample of a batch (the largest
+    count; a padded pair of a sample with fewer gets ``U = 0``, contributing nothing).
+
+    Parameters
+    ----------
+    g_res : (*b, k, k) real [m/N] or None
+    rtol : float
+
+    Returns
+    -------
+    u : (*b, k, r) real, s : (*b, r) real (r = 0 for None or an all-zero residual)
+    """
+    if g_res is None:
+        return None, None
+    g = np.asarray(g_res, dtype=float)
+    lam, vec = np.linalg.eigh(0.5 * (g + np.swapaxes(g, -1, -2)))
+    big = np.max(np.abs(lam), axis=-1, keepdims=True)
+    keep = np.abs(lam) > rtol * big
+    r = int(np.max(np.count_nonzero(keep, axis=-1))) if keep.size else 0
+    order = np.argsort(-np.abs(lam), axis=-1, kind="stable")[..., :r]  # largest |s| first
+    s = np.take_along_axis(lam, order, axis=-1)
+    u = np.take_along_axis(vec, order[..., None, :], axis=-1)
+    kept = np.take_along_axis(keep, order, axis=-1)
+    u = np.where(kept[..., None, :], u, 0.0)
+    s = np.where(kept, s, 1.0)  # padded: U = 0, any s
+    return u, s
+
+
+def solve_space_costs(n_dof: int, n_modal: int, block_sizes) -> dict[str, float]:
+    """Operation counts per frequency of the two forms of the coupled solve (multiply-adds).
+
+    * ``"interface"``: form A_c (k x k from n modal terms) and solve the k x k system
+      ``(I + M~ A_c) H_F = M~ A0``: ``k^2 n + k^2 d + k^3 / 3``;
+    * ``"modal"``: Woodbury in the carrier's modal space of size N (modes + residual rank):
+      ``M~ V^T``, ``V M~ V^T`` and an N x N solve: ``k N d + N^2 k + N^3 / 3``,
+
+    with d the mean unit block size. :func:`choose_solve_space` takes the smaller.
+    """
+    k = float(n_dof)
+    nn = float(n_modal)
+    sizes = [len(b) for b in block_sizes] or [1]
+    d = float(sum(x * x for x in sizes)) / max(1.0, float(sum(sizes)))  # mean block width per row
+    return {"interface": k * k * nn + k * k * d + k**3 / 3.0, "modal": k * nn * d + nn * nn * k + nn**3 / 3.0}
+
+
+def choose_solve_space(n_dof: int, n_modal: int, block_sizes) -> str:
+    """``"modal"`` when the Woodbury form costs less than the interface form, else ``"interface"``."""
+    c = solve_space_costs(n_dof, n_modal, block_sizes)
+    return "modal" if c["modal"] < c["interface"] else "interface"
+
+
+def woodbury_transfer_functions(omega, receptance, mode_shapes, apparent_mass_blocks, dof_indices,
+                                free_acceleration, residual_u=None, residual_s=None, residual_factor=None):
+    """The coupled transfer functions of :func:`transfer_functions` solved in the carrier's modal space.
+
+    With ``A_c = V^T diag(c) V``, ``V = [Phi_f; U^T]`` (N x k: the n mode shapes and the r
+    residual vectors of :func:`residual_factors`) and ``c = -omega^2 [h_n, r s_j]``, the
+    Woodbury identity turns ``(I + M~ A_c) H_F = M~ A0`` (k x k) into
+
+    ``H_F = Y - (M~ V^T) (diag(1/c) + V M~ V^T)^{-1} V Y``,  ``Y = M~ A0``
+
+    (one N x N solve per frequency), and ``H_U = A0 - V^T (c * (V H_F))`` without forming A_c.
+    The same numbers as the interface form (rounding aside); cheaper when N << k.
+
+    Parameters
+    ----------
+    omega : (n_freq,) [rad/s]
+    receptance : (*b, n_freq, n) complex (Eq. 13 without j omega)
+    mode_shapes : (*b, n, k) [kg^-1/2]
+    apparent_mass_blocks, dof_indices : as :func:`transfer_functions`
+    free_acceleration : (*b, n_freq, k, n_src) complex
+    residual_u, residual_s : (*b, k, r), (*b, r) or None (no residual)
+    residual_factor : (*b, n_freq) complex or None (the damped residual's r; None: 1)
+
+    Returns
+    -------
+    h_force, h_accel : (*b, n_freq, k, n_src) complex
+    """
+    w2 = np.asarray(omega, dtype=float) ** 2
+    phi = np.asarray(mode_shapes, dtype=float)
+    k = phi.shape[-1]
+    c = -w2[:, None] * np.asarray(receptance)  # (*b, F, n)
+    v = phi
+    if residual_u is not None and np.shape(residual_u)[-1] > 0:
+        ut = np.swapaxes(np.asarray(residual_u, dtype=float), -1, -2)  # (*b, r, k)
+        lead_v = np.broadcast_shapes(phi.shape[:-2], ut.shape[:-2])
+        v = np.concatenate([np.broadcast_to(phi, lead_v + phi.shape[-2:]),
+                            np.broadcast_to(ut, lead_v + ut.shape[-2:])], axis=-2)
+        cs = -w2[:, None] * np.asarray(residual_s, dtype=float)[..., None, :]  # (*b, F, r)
+        if residual_factor is not None:
+            cs = cs * np.asarray(residual_factor)[..., :, None]
+        lead_c = np.broadcast_shapes(c.shape[:-1], cs.shape[:-1])
+        c = np.concatenate([np.broadcast_to(c, lead_c + c.shape[-1:]), np.broadcast_to(cs, lead_c + cs.shape[-1:])],
+                           axis=-1)
+    vt = np.swapaxes(v, -1, -2)[..., None, :, :]  # (*b, 1, k, N)
+    mv = block_left_multiply(apparent_mass_blocks, dof_indices, np.broadcast_to(vt, vt.shape[:-3] + (w2.size,)
+                                                                                 + vt.shape[-2:]), k)  # M~ V^T
+    y = block_left_multiply(apparent_mass_blocks, dof_indices, free_acceleration, k)  # M~ A0
+    v_f = v[..., None, :, :]  # (*b, 1, N, k)
+    inner = v_f @ mv  # (*b, F, N, N)
+    nn = inner.shape[-1]
+    lead = np.broadcast_shapes(inner.shape[:-2], c.shape[:-1])
+    if inner.shape[:-2] != lead:
+        inner = np.broadcast_to(inner, lead + (nn, nn)).copy()
+    inner[..., np.arange(nn), np.arange(nn)] += 1.0 / c
+    h_force = y - mv @ solve_stack(inner, v_f @ y)
+    h_accel = free_acceleration - np.swapaxes(v_f, -1, -2) @ (c[..., :, None] * (v_f @ h_force))
+    return h_force, h_accel
