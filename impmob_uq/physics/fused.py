@@ -432,9 +432,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     redoes it with the pivoted kernel. With ``psd_req.enabled`` the auto-PSDs of uncorrelated
     sources are written into ``psd_req.psd`` instead of the transfer functions into ``out``.
 
-    ``stop_after`` (1-6) ends each sample's work after that stage (receptances, modal sums,
-    accelerance, unit masses, elimination, back substitution), for the benchmark's stage split;
-    ``STAGE_ALL`` runs everything.
+    ``stop_after`` (1-6) ends each sample's work after that stage (1 receptances, 2 modal sums,
+    3 accelerance and free acceleration, 4 unit apparent masses, 5 elimination, 6 back
+    substitution; 7 = the outputs), for the benchmark's stage split; ``STAGE_ALL`` runs everything.
     """
     omega, wn2, dc1, dc0, pq, gres, grf_re, grf_im, rr = car
     _bdof, _bptr, mptr, dof_block, uwn2, uc1, ul, _ulhat, umb = units
@@ -453,9 +453,8 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             tri[i, l] = k
             tri[l, i] = k
             k += 1
-    nb = 64
-    hh = np.zeros((n_m, 2 * nb))  # receptances of one block of frequencies, [Re | Im]
-    mod = np.empty((pq.shape[1], 2 * nb))  # their modal sums
+    nb = 128
+    hh = np.empty((n_m, 2 * n_f))
     kr = np.empty((n_tri, nb))
     ki = np.empty((n_tri, nb))
     xr = np.empty((p, n_src, nb))
@@ -477,36 +476,25 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     pf = np.empty(nb)
     p0 = np.empty(nb)
     pmod = np.empty((uwn2.shape[1], nb))
-    gr = np.empty((p, nb))  # 1 / M~ per DOF and frequency
-    gi = np.empty((p, nb))
-    ivr = np.empty((p, nb))  # 1 / pivot
-    ivi = np.empty((p, nb))
-    wflag = np.empty(nb)
-    uur = np.empty(nb)
-    uui = np.empty(nb)
     for s in range(n_s):
         sp = s if pq.shape[0] > 1 else 0
         sg = s if gres.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
+        for n in range(n_m):  # Eq. (13) receptances, layout (mode, [Re | Im] x frequency)
+            for fi in range(n_f):
+                w = omega[fi]
+                dr = wn2[s, n] - w * w
+                di = dc1[s, n] * w + dc0[s, n]
+                inv = 1.0 / (dr * dr + di * di)
+                hh[n, fi] = dr * inv
+                hh[n, n_f + fi] = -di * inv
+        if stop_after == 1:
+            continue
+        mod = np.dot(pq[sp], hh)  # (n_tri + p n_src, 2 n_f)
+        if stop_after == 2:
+            continue
         for f0 in range(0, n_f, nb):
             m = min(nb, n_f - f0)
-            for n in range(n_m):  # Eq. (13) receptances, layout (mode, [Re | Im] x frequency)
-                for q in range(m):
-                    w = omega[f0 + q]
-                    dr = wn2[s, n] - w * w
-                    di = dc1[s, n] * w + dc0[s, n]
-                    inv = 1.0 / (dr * dr + di * di)
-                    hh[n, q] = dr * inv
-                    hh[n, nb + q] = -di * inv
-                for q in range(m, nb):  # a short last block: zeros past its end
-                    hh[n, q] = 0.0
-                    hh[n, nb + q] = 0.0
-            if stop_after == 1:
-                continue
-            # modal sums of the block, one BLAS product (numba's np.dot): (n_tri + p n_src, 2 nb)
-            np.dot(pq[sp], hh, mod)
-            if stop_after == 2:
-                continue
             # carrier accelerance (upper triangle) and free acceleration
             for i in range(p):
                 for l in range(i, p):
@@ -515,19 +503,19 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                     if damped:
                         for q in range(m):
                             w2 = omega[f0 + q] * omega[f0 + q]
-                            kr[t, q] = -w2 * (mod[t, q] + g * grf_re[sr, f0 + q])
-                            ki[t, q] = -w2 * (mod[t, nb + q] + g * grf_im[sr, f0 + q])
+                            kr[t, q] = -w2 * (mod[t, f0 + q] + g * grf_re[sr, f0 + q])
+                            ki[t, q] = -w2 * (mod[t, n_f + f0 + q] + g * grf_im[sr, f0 + q])
                     else:
                         for q in range(m):
                             w2 = omega[f0 + q] * omega[f0 + q]
-                            kr[t, q] = -w2 * (mod[t, q] + g)
-                            ki[t, q] = -w2 * mod[t, nb + q]
+                            kr[t, q] = -w2 * (mod[t, f0 + q] + g)
+                            ki[t, q] = -w2 * mod[t, n_f + f0 + q]
                 for j in range(n_src):
                     c = n_tri + i * n_src + j
                     for q in range(m):
                         w2 = omega[f0 + q] * omega[f0 + q]
-                        a0r[i, j, q] = rr[i, j] + w2 * mod[c, q]
-                        a0i[i, j, q] = w2 * mod[c, nb + q]
+                        a0r[i, j, q] = rr[i, j] + w2 * mod[c, f0 + q]
+                        a0i[i, j, q] = w2 * mod[c, n_f + f0 + q]
                         xr[i, j, q] = a0r[i, j, q]
                         xi[i, j, q] = a0i[i, j, q]
             if stop_after == 3:
@@ -554,37 +542,34 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                 t = tri[i, i]
                 for q in range(m):
                     inv = 1.0 / (mr[i, q] * mr[i, q] + mi[i, q] * mi[i, q])
-                    gr[i, q] = mr[i, q] * inv
-                    gi[i, q] = -mi[i, q] * inv
-                    kr[t, q] += gr[i, q]
-                    ki[t, q] += gi[i, q]
+                    kr[t, q] += mr[i, q] * inv
+                    ki[t, q] -= mi[i, q] * inv
             if stop_after == 4:
                 continue
             # unpivoted symmetric elimination, frequency innermost
             for q in range(m):
-                wflag[q] = 0.0
+                weak[s, f0 + q] = 0
             for c in range(p):
                 tc = tri[c, c]
                 for q in range(m):
                     rowmax[q] = 0.0
                 for l in range(c + 1, p):
                     t = tri[c, l]
-                    for q in range(m):  # (selects, not branches: the loops stay SIMD)
+                    for q in range(m):
                         v = abs(kr[t, q]) + abs(ki[t, q])
-                        rowmax[q] = v if v > rowmax[q] else rowmax[q]
+                        if v > rowmax[q]:
+                            rowmax[q] = v
                 for q in range(m):
                     a = kr[tc, q]
                     bb = ki[tc, q]
                     v = abs(a) + abs(bb)
-                    bad = not (v > weak_ratio * rowmax[q]) or v == 0.0
-                    wflag[q] = 1.0 if bad else wflag[q]
-                    a = 1.0 if bad else a
-                    bb = 0.0 if bad else bb
-                    den = 1.0 / (a * a + bb * bb)
-                    pr[q] = a * den
-                    pi_[q] = -bb * den
-                    ivr[c, q] = pr[q]
-                    ivi[c, q] = pi_[q]
+                    if not (v > weak_ratio * rowmax[q]) or v == 0.0:
+                        weak[s, f0 + q] = 1
+                        a = 1.0
+                        bb = 0.0
+                    den = a * a + bb * bb
+                    pr[q] = a / den
+                    pi_[q] = -bb / den
                 for i in range(c + 1, p):
                     tci = tri[c, i]
                     for q in range(m):  # fct = K[c, i] / K[c, c] (= K[i, c] / K[c, c] by symmetry)
@@ -604,12 +589,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                             bb = xi[c, j, q]
                             xr[i, j, q] -= fcr[q] * a - fci[q] * bb
                             xi[i, j, q] -= fcr[q] * bb + fci[q] * a
-            for q in range(m):
-                weak[s, f0 + q] = 1 if wflag[q] != 0.0 else 0
             if stop_after == 5:
                 continue
-            # back substitution (x_i = acc / K_ii with the pivots' reciprocals; a weak
-            # frequency is redone by the caller)
+            # back substitution
             for j in range(n_src):
                 for i in range(p - 1, -1, -1):
                     for q in range(m):
@@ -620,9 +602,13 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                         for q in range(m):
                             accr[q] -= kr[t, q] * xr[l, j, q] - ki[t, q] * xi[l, j, q]
                             acci[q] -= kr[t, q] * xi[l, j, q] + ki[t, q] * xr[l, j, q]
+                    ti_ = tri[i, i]
                     for q in range(m):
-                        xr[i, j, q] = accr[q] * ivr[i, q] - acci[q] * ivi[i, q]
-                        xi[i, j, q] = acci[q] * ivr[i, q] + accr[q] * ivi[i, q]
+                        a = kr[ti_, q]
+                        bb = ki[ti_, q]
+                        inv = 1.0 / (a * a + bb * bb)
+                        xr[i, j, q] = (accr[q] * a + acci[q] * bb) * inv
+                        xi[i, j, q] = (acci[q] * a - accr[q] * bb) * inv
             if stop_after == 6:
                 continue
             # outputs: H_F = x, H_U = x / M~, modal T_n H_U
@@ -637,35 +623,29 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                         for q in range(m):
                             pmod[mm, q] = 0.0
                     for j in range(n_src):
-                        for q in range(m):  # H_U = H_F / M~ (Eq. 16 form), then |.|^2 S_j
+                        for q in range(m):
                             sj = s_in[f0 + q, j]
                             fr = xr[i, j, q]
                             fim = xi[i, j, q]
-                            ur = fr * gr[i, q] - fim * gi[i, q]
-                            ui = fim * gr[i, q] + fr * gi[i, q]
-                            uur[q] = ur
-                            uui[q] = ui
+                            inv = 1.0 / (mr[i, q] * mr[i, q] + mi[i, q] * mi[i, q])
+                            ur = (fr * mr[i, q] + fim * mi[i, q]) * inv
+                            ui = (fim * mr[i, q] - fr * mi[i, q]) * inv
                             pf[q] += (fr * fr + fim * fim) * sj
                             pa[q] += (ur * ur + ui * ui) * sj
                             p0[q] += (a0r[i, j, q] * a0r[i, j, q] + a0i[i, j, q] * a0i[i, j, q]) * sj
-                        for mm in range(mptr[b], mptr[b + 1]):
-                            if cols_modal[mm] < 0:
-                                continue
-                            for q in range(m):
-                                hr = tr[mm, q] * uur[q] - ti[mm, q] * uui[q]
-                                hi_ = tr[mm, q] * uui[q] + ti[mm, q] * uur[q]
-                                pmod[mm, q] += (hr * hr + hi_ * hi_) * s_in[f0 + q, j]
+                            for mm in range(mptr[b], mptr[b + 1]):
+                                hr = tr[mm, q] * ur - ti[mm, q] * ui
+                                hi_ = tr[mm, q] * ui + ti[mm, q] * ur
+                                pmod[mm, q] += (hr * hr + hi_ * hi_) * sj
                     ca = cols[0, i]
                     cf = cols[1, i]
                     c0 = cols[2, i]
-                    if ca >= 0:
-                        for q in range(m):
+                    for q in range(m):
+                        if ca >= 0:
                             psd_out[s, f0 + q, ca] = pa[q] * col_scale[ca]
-                    if cf >= 0:
-                        for q in range(m):
+                        if cf >= 0:
                             psd_out[s, f0 + q, cf] = pf[q] * col_scale[cf]
-                    if c0 >= 0:
-                        for q in range(m):
+                        if c0 >= 0:
                             psd_out[s, f0 + q, c0] = p0[q] * col_scale[c0]
                     for mm in range(mptr[b], mptr[b + 1]):
                         cm = cols_modal[mm]
@@ -680,8 +660,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                     for q in range(m):
                         fr = xr[i, j, q]
                         fim = xi[i, j, q]
-                        ur = fr * gr[i, q] - fim * gi[i, q]
-                        ui = fim * gr[i, q] + fr * gi[i, q]
+                        inv = 1.0 / (mr[i, q] * mr[i, q] + mi[i, q] * mi[i, q])
+                        ur = (fr * mr[i, q] + fim * mi[i, q]) * inv
+                        ui = (fim * mr[i, q] - fr * mi[i, q]) * inv
                         hf_out[s, f0 + q, i, j] = complex(fr, fim)
                         hu_out[s, f0 + q, i, j] = complex(ur, ui)
                         a0_out[s, f0 + q, i, j] = complex(a0r[i, j, q], a0i[i, j, q])

@@ -1,0 +1,80 @@
+"""Where the time of one sample goes: the stage split of the fused kernel (issue 15 item 1).
+
+The MetOp-size case of bench_solver.py (1 + 21 carrier modes, 8 units / 13 modes, 1200
+frequencies, 16 outputs: interface acceleration and force of each unit, PSD and rms), 64
+samples per call, one BLAS thread. The symmetric kernel is run to the end of each stage
+(``fused_transfer_functions(..., stop_after=k)``), min of repeats, interleaved so that the load
+of a shared machine hits every stage alike; the difference between consecutive stops is the
+stage's cost. Also printed, in the same run: the whole solve() and the rms (the trapezoid weights
+product of the runner), and the pure-numpy path. Run:  python benchmarks/bench_solver_stages.py
+"""
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+from bench_solver import batched_system  # noqa: E402
+
+import impmob_uq.solver as sv  # noqa: E402
+from impmob_uq.paper_data import metop_like_system  # noqa: E402
+from impmob_uq.physics.spectral import trapezoid_weights  # noqa: E402
+
+STAGES = ((1, "setup + carrier receptances (Eq. 13)"), (2, "modal sums, one BLAS product"),
+          (3, "accelerance A_c and free acceleration A0 (Eqs. 18-22)"), (4, "unit apparent masses (Eq. 16)"),
+          (5, "symmetric elimination (Eq. 25)"), (6, "back substitution"), (99, "PSD outputs (Eqs. 29-30)"))
+
+
+def main(n_samples=64, repeat=12):
+    if not sv.HAVE_FUSED:
+        print("numba not installed: no compiled kernel to split")
+        return None
+    from impmob_uq.physics.fused import PsdRequest
+
+    system = metop_like_system()
+    f = np.geomspace(20.0, 2000.0, 1200)
+    sb = batched_system(system, n_samples)
+    kw = dict(include_free=False, include_modal=False, check_truncation=False)
+    sv.solve(batched_system(system, 2), f, **kw)  # JIT warm-up
+    omega = 2 * np.pi * f
+    car, exc = sb.carrier, sb.excitation
+    idx = [sb.unit_dof_indices(u.name) for u in sb.units]
+    channels = sv.build_channels(sb, False, False)
+    request = PsdRequest(exc.input_psd(f), *sv._psd_columns(sb, idx, channels, False, False))
+    g = car.residual_compliance()
+    w = trapezoid_weights(f)
+    best = {k: np.inf for k, _ in STAGES} | {"solve": np.inf, "rms": np.inf, "numpy": np.inf}
+    for r in range(repeat):
+        for k, _ in STAGES:
+            t = time.perf_counter()
+            sv._compiled_transfer(omega, car, exc, g, None, sb.units, idx, request, stop_after=k)
+            best[k] = min(best[k], time.perf_counter() - t)
+        t = time.perf_counter()
+        psd = sv.solve(sb, f, **kw).psd
+        best["solve"] = min(best["solve"], time.perf_counter() - t)
+        t = time.perf_counter()
+        np.sqrt(psd.transpose(0, 2, 1) @ w)
+        best["rms"] = min(best["rms"], time.perf_counter() - t)
+        if r < 2:
+            t = time.perf_counter()
+            psd_np = sv.solve(sb, f, use_compiled=False, **kw).psd
+            best["numpy"] = min(best["numpy"], time.perf_counter() - t)
+    ms = {k: v / n_samples * 1e3 for k, v in best.items()}
+    err = float(np.max(np.abs(psd_np - psd) / np.max(np.abs(psd), axis=1, keepdims=True)))
+    print(f"MetOp-size case, {n_samples} samples per call, ms per sample (min of {repeat})")
+    prev = 0.0
+    for k, name in STAGES:
+        print(f"  {name:<55s} {ms[k] - prev:7.3f}  (cumulative {ms[k]:.3f})")
+        prev = ms[k]
+    print(f"  {'rms of 16 channels (psd @ trapezoid weights)':<55s} {ms['rms']:7.3f}")
+    print(f"solve() + rms                                           {ms['solve'] + ms['rms']:7.3f}")
+    print(f"pure-numpy path (same numbers, max rel diff {err:.1e})    {ms['numpy']:7.3f}  "
+          f"ratio {ms['numpy'] / ms['solve']:.1f}x")
+    return ms
+
+
+if __name__ == "__main__":
+    main()
