@@ -132,19 +132,11 @@ def _rms(f, h):
 
 @pytest.fixture(scope="module")
 def feet_runs():
-    from impmob_uq.fe.carrier import compute_carrier
-    from impmob_uq.fe.reference import coupled_frf_calculix
-    from impmob_uq.fe.reference_feet import coupled_feet_frf_calculix
+    from impmob_uq.fe.reference_feet import feet_validation
 
-    panel, box = _panel(), _box()
-    centre = {"BOX.z": box.reference_m}  # the single-point model's node, in every run
-    points = {**box.foot_points(), **centre}
-    carrier = compute_carrier(panel, points, 3000.0).carrier
-    fe = coupled_feet_frf_calculix(panel, box, 20.0, 1000.0, extra_points=centre, modes_max_hz=3000.0,
-                                   points_per_interval=6)
-    fe1 = coupled_frf_calculix(panel, points, [box.single_point_unit()], 20.0, 1000.0, modes_max_hz=3000.0,
-                               points_per_interval=6)
-    return box, carrier, fe, fe1
+    box = _box()
+    v = feet_validation(_panel(), box, 20.0, 1000.0)
+    return box, v.carrier, v.fe, v.fe_single, v
 
 
 @pytest.mark.calculix
@@ -153,7 +145,7 @@ def feet_runs():
 def test_box_on_four_feet_matches_coupled_calculix(feet_runs):
     from impmob_uq.fe.reference_feet import impmob_feet_frf
 
-    box, carrier, fe, _ = feet_runs
+    box, carrier, fe, _, v = feet_runs
     unit = box.unit()
     # quasi-static limit: the box follows the base (|A/A0| -> 1, plus the panel's static sag at 20 Hz)
     assert fe.ref_accel[0, 0].real == pytest.approx(1.0, abs=0.1)
@@ -165,20 +157,29 @@ def test_box_on_four_feet_matches_coupled_calculix(feet_runs):
         ref, force, _ = impmob_feet_frf(carrier.truncated(trunc), unit, fe.f_hz, use_residual=residual)
         err[(trunc, residual)] = (_rms(fe.f_hz, ref) / ref_fe - 1, _rms(fe.f_hz, force) / force_fe - 1)
     # carrier modes to 3x the top frequency + damped residual: within 1 % rms on z, rx, ry of the
-    # box and on each foot force (measured 0.06, 0.72, 0.46 % and 0.30, 0.01, 0.06, 0.04 %)
+    # box and on each foot force (measured -0.06, -0.73, -0.46 % and +0.01, -0.02, +0.06, -0.04 %)
     e_ref, e_force = err[(3000.0, True)]
     assert np.all(np.abs(e_ref) < 0.01), e_ref
     assert np.all(np.abs(e_force) < 0.01), e_force
-    # modes to the top frequency without the residual: the rocking is off by several % (measured
-    # rx -11.7 %, foot f1 -9.9 %)
+    # modes to the top frequency without the residual: the rocking is far off (measured rx -34.5 %,
+    # foot f1 -48.8 %: the box on four stiff feet feels the panel's local compliance)
     e_ref_t, e_force_t = err[(1000.0, False)]
     assert np.max(np.abs(e_ref_t)) > 0.05 and np.max(np.abs(e_force_t)) > 0.05
     # the FE's foot forces against the box's own dynamics on the FE's motion (T^T F = M~ q):
-    # the resultant z force and rx, ry moments within 1 % rms (measured -0.08, -0.18, -0.10 %)
+    # the resultant z force and rx, ry moments within 1 % rms (measured -0.08, -0.07, -0.08 %)
     mt = unit.apparent_mass_matrix(2 * np.pi * fe.f_hz)
     res_q = np.einsum("fij,fj->fi", mt, fe.ref_accel)
     res_f = fe.foot_force @ unit.attachment
     np.testing.assert_allclose(_rms(fe.f_hz, res_f), _rms(fe.f_hz, res_q), rtol=0.01)
+    # the table (README): the converged column within 1 % on every quantity, also the single-point
+    # model's own run
+    t = v.table
+    assert len(t) == 3 + 4 + 1
+    assert t["3x + damped res"].abs().max() < 1.0
+    # the carrier of fe.user_deck (participation factors from a steady-state gravity step): within
+    # 1 % too (measured at most 0.53 %, foot f1; 0.28 % on rx)
+    assert t["3x + damped res, deck carrier"].abs().max() < 1.0
+    np.testing.assert_allclose(t["3x + damped res"][:7], 100 * np.concatenate([e_ref, e_force]), atol=1e-9)
 
 
 @pytest.mark.calculix
@@ -187,7 +188,7 @@ def test_box_on_four_feet_matches_coupled_calculix(feet_runs):
 def test_single_point_model_of_the_same_box(feet_runs):
     from impmob_uq.fe.reference_feet import impmob_feet_frf
 
-    box, carrier, fe, fe1 = feet_runs
+    box, carrier, fe, fe1, v = feet_runs
     i = list(fe1.dof_labels).index("BOX.z")
     ref1, _, _ = impmob_feet_frf(carrier, box.single_point_unit(), fe1.f_hz)
     # the single-point model against its own coupled CalculiX run: within 1 % (measured 0.17 %)
@@ -195,6 +196,12 @@ def test_single_point_model_of_the_same_box(feet_runs):
     # what the feet change: the box rocks (rx, ry) and its z motion differs by more than 5 %
     z_feet, z_one = _rms(fe.f_hz, fe.ref_accel[:, 0]), _rms(fe1.f_hz, fe1.h_accel[:, i])
     assert abs(z_feet / z_one - 1) > 0.05
+    c = v.feet_vs_single.set_index("quantity")
+    assert c.loc["reference z acceleration", "feet_calculix"] == pytest.approx(z_feet)
+    # impedance/mobility shows the same change as CalculiX (within 1 %)
+    for q in ("reference z acceleration", "total z force on the unit"):
+        assert c.loc[q, "feet_impmob"] / c.loc[q, "single_point_impmob"] == pytest.approx(
+            c.loc[q, "feet_calculix"] / c.loc[q, "single_point_calculix"], rel=0.01)
 
 
 @pytest.mark.calculix
@@ -203,9 +210,9 @@ def test_single_point_model_of_the_same_box(feet_runs):
 def test_rigid_body_over_the_panel_foot_nodes_moves_the_box_the_same(feet_runs):
     from impmob_uq.fe.reference_feet import coupled_feet_frf_calculix
 
-    box, _, fe, _ = feet_runs
+    box, _, fe, _, _ = feet_runs
     rb = coupled_feet_frf_calculix(_panel(), box, 20.0, 1000.0, extra_points={"BOX.z": box.reference_m},
-                                   modes_max_hz=3000.0, points_per_interval=6, foot_tie="rigid_body")
+                                   modes_max_hz=6000.0, points_per_interval=6, foot_tie="rigid_body")
     assert rb.foot_force is None
     # the panel's foot nodes in the *RIGID BODY, or z-only 1e12 N/m springs to the box's own foot
     # nodes: the same coupled frequencies and box motion (measured 1e-4 rms at most, on rx)

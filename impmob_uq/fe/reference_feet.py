@@ -24,9 +24,9 @@ How the box is modelled in CalculiX (:func:`feet_deck`):
   panel's structural damping (element-wise, not on the springs) the truncated modal basis leaves
   out the panel damping's share of the force at a stiff connection: the FE foot force comes out
   about ``F / (1 + j eta)`` (a phase error of about eta = 0.04 rad, 3.5 % complex rms), while its
-  magnitude, and so its rms, is right to O(eta^2) (measured 0.3 % against impedance/mobility,
-  0.1-0.2 % on the resultant z, rx, ry against the box's own inertia ``T^T F = M~ q`` on the FE's
-  motion).
+  magnitude, and so its rms, is right to O(eta^2) (with coupled modes to 6x the top frequency:
+  within 0.06 % of impedance/mobility, and within 0.08 % on the resultant z, rx, ry against the
+  box's own inertia ``T^T F = M~ q`` on the FE's motion).
   Compare rms values, not complex FRFs, of the foot forces.
 * The rigid box's mass, centre of gravity and inertia are six equal point masses (``MASS``
   elements) at CG +- a_x e_x, +- a_y e_y, +- a_z e_z (:func:`equivalent_point_masses`; CalculiX
@@ -74,9 +74,11 @@ __all__ = [
     "BoxOnFeet",
     "BoxOscillator",
     "FeetFEResult",
+    "FeetValidation",
     "coupled_feet_frf_calculix",
     "equivalent_point_masses",
     "feet_deck",
+    "feet_validation",
     "impmob_feet_frf",
 ]
 
@@ -512,3 +514,129 @@ def impmob_feet_frf(carrier, unit, f_hz, *, use_residual: bool = True, damped_re
     force = out.h_force[:, idx, 0]
     ref = out.h_reference[unit.name][:, :, 0] if unit.attachment is not None else out.h_accel[:, idx, 0]
     return ref, force, out.h_accel[:, :, 0]
+
+
+#: the carrier cases of :func:`feet_validation`: (truncation as a multiple of the top frequency,
+#: residual "none" / "static" / "damped")
+VALIDATION_CASES = ((1.0, "none"), (1.0, "static"), (3.0, "static"), (3.0, "damped"))
+
+
+@dataclass(frozen=True)
+class FeetValidation:
+    """:func:`feet_validation` output: the tables and the runs they come from.
+
+    ``table``: one row per quantity (box reference z [g], rx, ry [rad/s^2], each foot force [N],
+    and the single-point model's acceleration [g]), its CalculiX rms under a flat base ASD of
+    1 g^2/Hz and the relative error [%] of impedance/mobility per carrier case (columns
+    ``"<k>x"`` / ``"<k>x + res"`` / ``"<k>x + damped res"``). ``feet_vs_single``: the same box as a
+    single point against on its feet (rms of the reference z acceleration, the total z force and
+    the rocking, by CalculiX and by impedance/mobility).
+    """
+
+    table: object
+    feet_vs_single: object
+    carrier: object
+    fe: FeetFEResult
+    fe_single: object
+    carrier_deck: object = None
+
+
+def _g_rms(f_hz, h, scale=1.0):
+    return scale * np.sqrt(np.trapezoid(np.abs(h) ** 2, f_hz, axis=0))
+
+
+def feet_validation(panel: SandwichPanel, box: BoxOnFeet, f_min_hz: float, f_max_hz: float, *,
+                    carrier_max_hz: float | None = None, coupled_modes_max_hz: float | None = None,
+                    deck_carrier: bool = True, points_per_interval: int = 6, bias: float = 3.0,
+                    executable: str | None = None) -> FeetValidation:
+    """Oracle 4 of issue #11 end to end: the carrier from CalculiX at the feet and the box's centre,
+    the coupled runs of the box on its feet and of its single-point model, and the tables of
+    :class:`FeetValidation`.
+
+    Parameters
+    ----------
+    carrier_max_hz : float [Hz], optional
+        Carrier modes kept (:func:`impmob_uq.fe.carrier.compute_carrier`); default 3 x ``f_max_hz``.
+    coupled_modes_max_hz : float [Hz], optional
+        Modes the coupled CalculiX runs superpose; default 6 x ``f_max_hz`` (the reference's box
+        motion then moves by < 1e-4 from 3x to 6x, the foot forces by up to 0.3 %).
+    deck_carrier : bool
+        Also the carrier built by :func:`impmob_uq.fe.user_deck.build_deck_carrier` from a deck of
+        the bare panel (participation factors from its steady-state gravity step instead of the
+        ``*FREQUENCY`` table): the table's last column, ``"3x + damped res, deck carrier"``.
+    """
+    import tempfile
+    from pathlib import Path
+
+    import pandas as pd
+
+    from ..units import G0
+    from .carrier import compute_carrier
+    from .reference import coupled_frf_calculix
+
+    fmax3 = 3.0 * f_max_hz if carrier_max_hz is None else float(carrier_max_hz)
+    fmodes = 6.0 * f_max_hz if coupled_modes_max_hz is None else float(coupled_modes_max_hz)
+    centre = {f"{box.name}.z": box.reference_m}
+    points = {**box.foot_points(), **centre}
+    carrier = compute_carrier(panel, points, fmax3, executable=executable).carrier
+    carrier_deck = None
+    if deck_carrier:
+        from .user_deck import InterfacePoint, build_deck_carrier
+
+        nodes = interface_nodes(panel, points)
+        with tempfile.TemporaryDirectory(prefix="impmob_feet_") as tmp:
+            path = Path(tmp) / "bare_panel.inp"
+            path.write_text("\n".join(panel_deck_lines(panel)) + "\n")
+            pts = [InterfacePoint(label[: -len(".z")], node=node, dofs=("z",)) for label, node in nodes.items()]
+            carrier_deck, _ = build_deck_carrier(path, pts, fmax3, directions=("z",), executable=executable)
+    fe = coupled_feet_frf_calculix(panel, box, f_min_hz, f_max_hz, extra_points=centre, modes_max_hz=fmodes,
+                                   points_per_interval=points_per_interval, bias=bias, executable=executable)
+    one = box.single_point_unit()
+    fe1 = coupled_frf_calculix(panel, points, [one], f_min_hz, f_max_hz, modes_max_hz=fmodes,
+                               points_per_interval=points_per_interval, bias=bias, executable=executable)
+    i1 = list(fe1.dof_labels).index(one.interface_dofs[0])
+    unit = box.unit()
+    names = ([(f"{box.name} ref z", "g", 1.0), (f"{box.name} ref rx", "rad/s^2", G0),
+              (f"{box.name} ref ry", "rad/s^2", G0)]
+             + [(f"foot {lab} force", "N", G0) for lab in box.feet])
+    fe_rms = np.concatenate([_g_rms(fe.f_hz, fe.ref_accel) * [1.0, G0, G0], _g_rms(fe.f_hz, fe.foot_force, G0)])
+    fe1_rms = float(_g_rms(fe1.f_hz, fe1.h_accel[:, i1]))
+    rows = [{"quantity": n, "unit": u, "calculix_rms": float(v)} for (n, u, _), v in zip(names, fe_rms)]
+    rows.append({"quantity": f"{box.name} single point z", "unit": "g", "calculix_rms": fe1_rms})
+    im = {}
+    cases = [(carrier.truncated(m * f_max_hz), m, r, "") for m, r in VALIDATION_CASES]
+    if carrier_deck is not None:
+        cases.append((carrier_deck, 3.0, "damped", ", deck carrier"))
+    for c, mult, resid, tag in cases:
+        col = f"{mult:g}x" + {"none": "", "static": " + res", "damped": " + damped res"}[resid] + tag
+        kw = {"use_residual": resid != "none", "damped_residual": resid == "damped"}
+        ref, force, _ = impmob_feet_frf(c, unit, fe.f_hz, **kw)
+        r1, _, _ = impmob_feet_frf(c, one, fe1.f_hz, **kw)
+        v = np.concatenate([_g_rms(fe.f_hz, ref) * [1.0, G0, G0], _g_rms(fe.f_hz, force, G0),
+                            [_g_rms(fe1.f_hz, r1[:, 0])]])
+        for row, x, ref_v in zip(rows, v, [*fe_rms, fe1_rms]):
+            row[col] = 100.0 * (float(x) / ref_v - 1.0)
+        im[col] = (ref, force, r1)
+    table = pd.DataFrame(rows)
+    # what the feet change (the converged case)
+    ref, force, r1 = im[f"{3.0:g}x + damped res"]
+    _, f1, _ = impmob_feet_frf(carrier, one, fe1.f_hz)
+    t = unit.attachment
+    fz_feet_fe = _g_rms(fe.f_hz, fe.foot_force @ t[:, 0], G0)
+    fz_feet_im = _g_rms(fe.f_hz, force @ t[:, 0], G0)
+    mt1 = one.apparent_mass_matrix(2 * np.pi * fe1.f_hz)[:, 0, 0]
+    fz_one_fe = _g_rms(fe1.f_hz, mt1 * fe1.h_accel[:, i1], G0)  # the point unit's force on the FE motion
+    fz_one_im = _g_rms(fe1.f_hz, f1[:, 0], G0)
+    cmp_rows = [
+        {"quantity": "reference z acceleration", "unit": "g",
+         "single_point_calculix": fe1_rms, "feet_calculix": float(fe_rms[0]),
+         "single_point_impmob": float(_g_rms(fe1.f_hz, r1[:, 0])), "feet_impmob": float(_g_rms(fe.f_hz, ref[:, 0]))},
+        {"quantity": "total z force on the unit", "unit": "N",
+         "single_point_calculix": float(fz_one_fe), "feet_calculix": float(fz_feet_fe),
+         "single_point_impmob": float(fz_one_im), "feet_impmob": float(fz_feet_im)},
+    ]
+    for k, d in ((1, "rx"), (2, "ry")):
+        cmp_rows.append({"quantity": f"rocking {d}", "unit": "rad/s^2", "single_point_calculix": 0.0,
+                         "feet_calculix": float(fe_rms[k]), "single_point_impmob": 0.0,
+                         "feet_impmob": float(_g_rms(fe.f_hz, ref[:, k], G0))})
+    return FeetValidation(table, pd.DataFrame(cmp_rows), carrier, fe, fe1, carrier_deck)
