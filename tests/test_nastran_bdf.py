@@ -517,3 +517,26 @@ def test_bus_deck_converts(tmp_path):
     assert sum(c[2] for c in conv.conm2) == pytest.approx(72.0)
     assert conv.mass_kg == pytest.approx(panels + ring + 72.0, rel=1e-9)
     assert conv.constrained == {g: "123456" for g in (1, 5, 9, 13, 17, 21, 25, 29)}
+
+
+@needs_ccx
+@pytest.mark.slow
+def test_bus_impedance_mobility_matches_coupled_calculix(tmp_path):
+    """The bus deck converted (boxes left out), its carrier built at the eight box grids (x, y, z;
+    modes to 600 Hz = 3x the 200 Hz top, damped static residual), the boxes as 3-DOF
+    spring-masses (CONM2 masses, 45-160 Hz): the interface acceleration rms of every box along
+    every base axis agrees with the coupled CalculiX run (coupled modes to 600 Hz, Rayleigh
+    beta K damping in both) within 1 % (studies/bus_bdf/validation.md has the table; measured
+    within 0.3 %). Several minutes of CalculiX."""
+    import importlib.util
+
+    import sys
+
+    spec = importlib.util.spec_from_file_location("validate_bus", BUS / "validate_bus.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["validate_bus"] = mod  # its dataclass looks itself up there
+    spec.loader.exec_module(mod)
+    v = mod.validate(tmp_path, points_per_interval=4)
+    assert len(v.table) == 24
+    worst = max(abs(r[4]) for r in v.table)
+    assert worst < 1.0, mod.table_markdown(v)

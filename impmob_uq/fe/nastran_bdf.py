@@ -397,6 +397,10 @@ class _Converter:
             raise BdfCardError(
                 f"{self.source}: structural cards the Nastran -> CalculiX converter does not translate: {listing}; "
                 f"supported: {' '.join(sorted(SUPPORTED_CARDS))} (non-structural cards are skipped)")
+        coup = self.m.params.get("COUPMASS")
+        if coup is None or int(coup.values[0]) <= 0:
+            self.notes.append("masses: CalculiX's element masses are consistent, Nastran's are lumped without "
+                              "PARAM,COUPMASS,1 (a source of small frequency differences)")
         if skipped:
             self.notes.append("skipped (no stiffness or mass): " + ", ".join(f"{c} x{n}" for c, n in skipped.items()))
         return skipped

@@ -58,6 +58,7 @@ def _card(name, *fields) -> str:
     txt = ["" if f is None else (_f(f) if isinstance(f, float) else str(f)) for f in fields]
     rows = [txt[k:k + 8] for k in range(0, len(txt), 8)] or [[]]
     out = []
+    mark = ""
     for k, row in enumerate(rows):
         head = name if k == 0 else mark
         if k < len(rows) - 1:

@@ -97,8 +97,20 @@ def coupled_reference(conv, units, f_min_hz, f_max_hz, modes_max_hz, *, points_p
         masses.append((node, m))
         node += 1
     lines += ["*NSET, NSET=NHUBS"] + [", ".join(str(h) for h in hubs)]
-    n_guess = nev or 120
-    lines += ["*STEP", "*FREQUENCY, STORAGE=YES", f"{n_guess}, 0., {modes_max_hz:.9g}", "*END STEP"]
+    wall = 0.0
+    if nev is None:  # count the coupled modes to modes_max_hz: CalculiX superposes every computed pair
+        # (and ARPACK asked for far more pairs than it needs returns junk: 250 on this model)
+        guess = 60
+        while True:
+            probe = run_ccx("\n".join(lines + ["*STEP", "*FREQUENCY", f"{guess}, 0., {modes_max_hz:.9g}",
+                                               "*END STEP"]) + "\n", jobname="probe", timeout_s=timeout_s)
+            wall += probe.wall_s
+            n_in = parse_dat(probe.dat).frequency_hz[0].size
+            if n_in < guess:
+                nev = n_in
+                break
+            guess = int(1.5 * guess)
+    lines += ["*STEP", "*FREQUENCY, STORAGE=YES", f"{int(nev)}, 0., {modes_max_hz:.9g}", "*END STEP"]
     for a, ax in enumerate(AXES):
         g = [0.0, 0.0, 0.0]
         g[a] = -1.0
@@ -127,7 +139,7 @@ def coupled_reference(conv, units, f_min_hz, f_max_hz, modes_max_hz, *, points_p
             f = fu
         elif not np.array_equal(f, fu):
             raise RuntimeError("the steady-state grids of the three axes differ")
-    return f, out, dat.frequency_hz[0].copy(), run.wall_s
+    return f, out, dat.frequency_hz[0].copy(), wall + run.wall_s
 
 
 def impmob_response(carrier, units, f_hz, axis):
@@ -153,7 +165,7 @@ def build_carrier(conv, modes_max_hz, workdir=None):
     return replace(carrier, damping=xi, stiffness_damping_beta_s=BETA_S), report
 
 
-def validate(work_dir: Path, f_min_hz=F_MIN_HZ, f_max_hz=F_MAX_HZ, modes_factor=3.0, reference_modes_factor=6.0,
+def validate(work_dir: Path, f_min_hz=F_MIN_HZ, f_max_hz=F_MAX_HZ, modes_factor=3.0, reference_modes_factor=3.0,
              points_per_interval=10) -> BusValidation:
     from impmob_uq.fe.nastran_bdf import convert_bdf
 
@@ -176,18 +188,21 @@ def validate(work_dir: Path, f_min_hz=F_MIN_HZ, f_max_hz=F_MAX_HZ, modes_factor=
     return BusValidation(rows, f, carrier.n_modes, int(coupled_f.size), t1 - t0, t2 - t1, list(report.notes))
 
 
-def table_markdown(v: BusValidation, f_min_hz=F_MIN_HZ, f_max_hz=F_MAX_HZ) -> str:
-    out = [f"Interface acceleration rms per unit base ASD of 1 g^2/Hz, {f_min_hz:g}-{f_max_hz:g} Hz, on CalculiX's "
-           f"steady-state grid ({v.f_hz.size} frequencies); carrier modes to {3 * f_max_hz:g} Hz ({v.carrier_modes}) "
-           "with the damped static residual; reference: coupled CalculiX, Rayleigh beta = "
-           f"{BETA_S:g} s, {v.coupled_modes} coupled modes listed.", "",
+def table_markdown(v: BusValidation, f_min_hz=F_MIN_HZ, f_max_hz=F_MAX_HZ, timings: bool = True) -> str:
+    head = (f"Interface acceleration rms per unit base ASD of 1 g^2/Hz, {f_min_hz:g}-{f_max_hz:g} Hz, on CalculiX's "
+            f"steady-state grid ({v.f_hz.size} frequencies); carrier modes to {3 * f_max_hz:g} Hz ({v.carrier_modes}) "
+            "with the damped static residual; reference: coupled CalculiX, Rayleigh beta = "
+            f"{BETA_S:g} s, {v.coupled_modes} coupled modes listed.")
+    out = [head, "",
            "| unit | axis | CalculiX [g rms] | impedance/mobility [g rms] | error [%] |",
            "|---|---|---:|---:|---:|"]
     for name, ax, a, b, e in v.table:
         out.append(f"| {name} | {ax} | {a:.4f} | {b:.4f} | {e:+.3f} |")
     worst = max(abs(r[4]) for r in v.table)
-    out += ["", f"largest |error|: {worst:.3f} %; carrier build {v.carrier_s:.1f} s, coupled reference "
-                f"{v.reference_s:.1f} s"]
+    tail = f"largest |error|: {worst:.3f} %"
+    if timings:
+        tail += f"; carrier build {v.carrier_s:.1f} s, coupled reference {v.reference_s:.1f} s"
+    out += ["", tail]
     return "\n".join(out) + "\n"
 
 
@@ -199,9 +214,10 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         v = validate(Path(args.work or tmp))
-    text = table_markdown(v)
-    print(text)
-    (HERE / "validation.md").write_text("# bus_bdf: impedance/mobility against the coupled CalculiX run\n\n" + text)
+    print(table_markdown(v))
+    (HERE / "validation.md").write_text("# bus_bdf: impedance/mobility against the coupled CalculiX run\n\n"
+                                        "Written by `python studies/bus_bdf/validate_bus.py`.\n\n"
+                                        + table_markdown(v, timings=False))
     return 0
 
 
