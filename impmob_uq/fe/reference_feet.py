@@ -528,9 +528,11 @@ class FeetValidation:
     ``table``: one row per quantity (box reference z [g], rx, ry [rad/s^2], each foot force [N],
     and the single-point model's acceleration [g]), its CalculiX rms under a flat base ASD of
     1 g^2/Hz and the relative error [%] of impedance/mobility per carrier case (columns
-    ``"<k>x"`` / ``"<k>x + res"`` / ``"<k>x + damped res"``). ``feet_vs_single``: the same box as a
-    single point against on its feet (rms of the reference z acceleration, the total z force and
-    the rocking, by CalculiX and by impedance/mobility).
+    ``"<k>x"`` / ``"<k>x + res"`` / ``"<k>x + damped res"``: carrier modes to k x the top frequency,
+    no / static / damped residual; ``"3x + damped res, deck carrier"`` with the carrier of
+    :func:`impmob_uq.fe.user_deck.build_deck_carrier`). ``feet_vs_single``: the same box as a single
+    point and on its feet (rms of the reference z acceleration, the total z force and the rocking,
+    by CalculiX and by impedance/mobility, modes to 3x + damped residual).
     """
 
     table: object
