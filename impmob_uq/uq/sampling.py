@@ -490,10 +490,12 @@ class SaltelliStream:
     Rows ``[a, b)`` of :meth:`values` equal ``make_design(space, "saltelli", n, seed,
     calc_second_order=...).values[a:b]`` bit for bit (tested), but only the ``N x 2D`` base
     sequence is kept (SALib's ``qmc.Sobol(d=2D, scramble=True, seed).random(N)``, 8 MB for
-    N = 8192, D = 60); a block's ``2D + 2`` (or ``D + 2``) rows are written from it on request, as
-    SALib writes them (A, the AB_j, the BA_j with second order, B), and mapped by the space.
-    SALib's own sampler loops in Python over every entry (minutes for a million rows) and returns
-    the whole array; this makes the rows of a chunk in a few vectorized operations.
+    N = 8192, D = 60) with its physical values (mapped once by the space's marginals, another
+    8 MB); a block's ``2D + 2`` (or ``D + 2``) rows are mixed from them on request, as SALib
+    writes them (A, the AB_j, the BA_j with second order, B). Each entry of a row is an entry of
+    A or B, and an independent space maps entries one by one, so the mixed values are the mapped
+    rows. SALib's own sampler loops in Python over every entry and returns the whole array; this
+    makes the rows of a chunk in a few vectorized operations, with no ``ppf`` call per chunk.
 
     Build it with :func:`saltelli_stream` (same checks as :func:`make_design`).
     """
@@ -503,6 +505,7 @@ class SaltelliStream:
     seed: int
     calc_second_order: bool
     base: np.ndarray  # (N, 2D) unit points: columns :D are A, D: are B
+    base_values: np.ndarray  # (N, 2D) their physical values (the marginals' ppf, once)
     switch: np.ndarray  # (Dg, D) bool: the columns that group g takes from the other matrix
 
     @property
@@ -538,7 +541,8 @@ class SaltelliStream:
             raise InputError(f"Saltelli stream: rows {start}..{stop}; expected 0 <= start <= stop <= {self.n_samples}")
         s = self.step
         b0, b1 = start // s, -(-stop // s)
-        return SaltelliRows(self.space, self.switch, self.calc_second_order, np.array(self.base[b0:b1]),
+        return SaltelliRows(self.switch, self.calc_second_order, np.array(self.base[b0:b1]),
+                            np.array(self.base_values[b0:b1]),
                             start - b0 * s, stop - start)
 
     def fingerprint(self) -> str:
@@ -557,21 +561,22 @@ class SaltelliStream:
 
 @dataclass(frozen=True, eq=False)
 class SaltelliRows:
-    """Rows ``offset .. offset + n`` of the Saltelli blocks whose base rows are ``base``."""
+    """Rows ``offset .. offset + n`` of the Saltelli blocks whose base rows are ``base`` (unit
+    points) and ``base_values`` (their physical values)."""
 
-    space: ParameterSpace
     switch: np.ndarray
     calc_second_order: bool
     base: np.ndarray  # (n_blocks, 2D)
+    base_values: np.ndarray  # (n_blocks, 2D)
     offset: int
     n: int
 
-    def unit(self) -> np.ndarray:
-        D = self.base.shape[1] // 2
+    def _mix(self, base: np.ndarray) -> np.ndarray:
+        D = base.shape[1] // 2
         g = self.switch.shape[0]
         s = (2 if self.calc_second_order else 1) * g + 2
-        A, B = self.base[:, :D], self.base[:, D:]
-        out = np.empty((self.base.shape[0], s, D))
+        A, B = base[:, :D], base[:, D:]
+        out = np.empty((base.shape[0], s, D))
         out[:, 0] = A
         for k in range(g):
             out[:, 1 + k] = np.where(self.switch[k], B, A)
@@ -580,8 +585,11 @@ class SaltelliRows:
         out[:, s - 1] = B
         return out.reshape(-1, D)[self.offset:self.offset + self.n]
 
+    def unit(self) -> np.ndarray:
+        return self._mix(self.base)
+
     def values(self) -> np.ndarray:
-        return self.space.transform(self.unit())
+        return self._mix(self.base_values)
 
 
 def saltelli_stream(space: ParameterSpace, n: int, seed: int, *, calc_second_order: bool = False) -> SaltelliStream:
@@ -613,5 +621,10 @@ def saltelli_stream(space: ParameterSpace, n: int, seed: int, *, calc_second_ord
     else:
         names = list(pd.unique(np.asarray(groups)))
         switch = np.array([[groups[j] == g for j in range(D)] for g in names], dtype=bool)
+    # every row of the design takes each column from A or from B, and the marginals map each
+    # entry on its own (an independent space), so the values of A and B are computed once here
+    # and a chunk's rows are mixed from them: no ppf call per chunk (about 1 ms each)
+    base_values = np.concatenate([space.transform(base[:, :D]), space.transform(base[:, D:])], axis=1)
     base.setflags(write=False)
-    return SaltelliStream(space, n, seed, bool(calc_second_order), base, switch)
+    base_values.setflags(write=False)
+    return SaltelliStream(space, n, seed, bool(calc_second_order), base, base_values, switch)
