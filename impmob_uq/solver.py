@@ -834,3 +834,31 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
     cols = _channel_columns(system, idx, include_modal and bool(system.units), include_free)
     psd = np.ascontiguousarray(out[..., cols])
     return psd.reshape(lead + psd.shape[1:]) if lead else psd[0]
+
+
+# --------------------------------------------------------------------------- adaptive grid
+def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: float, *,
+                            tolerance: float | None = None, band_fraction: int = 3, **options):
+    """Analysis grid placed where the coupled response of ``system`` needs points (issue 15 item 3).
+
+    :func:`~impmob_uq.physics.grid.adaptive_grid` on the PSDs of every output channel of
+    ``solve(system, ...)`` (a batched system: of every sample, so that the samples' shifted
+    peaks are resolved too): the fewest log points, through the edges of the
+    ``1/band_fraction``-octave bands (third octaves contain the octave edges), on which every
+    channel's rms is within ``tolerance`` (relative; default 1e-3) of its value on a fine
+    reference grid and every band mean square within ``band_tolerance``. ``options`` go to
+    ``adaptive_grid`` (``reference_points``, ``max_points``, ``band_floor``, ``band_tolerance``).
+
+    Returns :class:`~impmob_uq.physics.grid.AdaptiveGrid` (``f_hz``, ``rms_error``,
+    ``band_error``, ``converged``).
+    """
+    from .physics.grid import DEFAULT_TOLERANCE, adaptive_grid
+    from .physics.spectral import octave_bands
+
+    tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
+    bands = octave_bands(f_min_hz, f_max_hz, band_fraction)
+
+    def psd_of(f):
+        return solve(system, f, include_free=True, include_modal=True, check_truncation=False).psd
+
+    return adaptive_grid(psd_of, f_min_hz, f_max_hz, tolerance=tol, band_edges_hz=bands, **options)

@@ -15,7 +15,11 @@ from impmob_uq.carriers.plate import SimplySupportedPlate
 from impmob_uq.errors import InputError
 from impmob_uq.model import Carrier, CoupledSystem, EquipmentUnit, Excitation
 from impmob_uq.paper_data import metop_like_system
-from impmob_uq.physics.coupling import choose_solve_space, residual_factors, solve_space_costs
+from impmob_uq.physics.coupling import (
+    choose_solve_space,
+    residual_factors,
+    solve_space_costs,
+)
 from impmob_uq.solver import _modal_residual, solve
 from impmob_uq.spectra import FlatSpectrum
 

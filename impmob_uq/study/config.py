@@ -320,7 +320,7 @@ def _parse_uq(src: _Source, problems: Problems, kind: str) -> Study | None:
         return None
     study = Study(
         path=src.path, text=src.text, sha256=src.sha256, info=info,
-        frequency=freq, f_hz=freq.f_hz, carrier=carrier_settings, system=system, space=space,
+        frequency=freq, f_hz=freq.grid(system), carrier=carrier_settings, system=system, space=space,
         parameter_targets={n: targets[n] for n in space.names}, heritage=heritage, seed=seed,
         designs=designs, run=run, outputs=outputs, levels=levels, notes=tuple(notes),
         provenance=tuple(provenance), load_cases=tuple(cases or ()),

@@ -27,7 +27,7 @@ CARRIER_KINDS = ("file", "plate", "table") + FE_CARRIER_KINDS
 #: unit names: letters, digits, '_' and '-' (no dots: "unit:NAME.field" targets)
 UNIT_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
-_FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing")
+_FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance")
 _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "length_x_m", "length_y_m",
                  "first_frequency_hz", "bending_stiffness_nm", "damping", "q", "damping_model",
                  "max_frequency_hz", "use_residual", "damped_residual", "stiffness_damping_beta_s", "n_terms",
@@ -55,17 +55,40 @@ class FrequencySettings:
     ----------
     min_hz, max_hz : float [Hz]
     points : int
-    spacing : {"log", "linear"}
+        Grid points (log, linear); the most points of an adaptive grid.
+    spacing : {"log", "linear", "adaptive"}
+    tolerance : float
+        Adaptive grid: relative tolerance on every channel's rms (default 1e-3).
     """
 
     min_hz: float
     max_hz: float
     points: int
     spacing: str = "log"
+    tolerance: float | None = None
+
+    def grid(self, system) -> np.ndarray:
+        """The grid [Hz] for ``system``: :attr:`f_hz`, or the adaptive grid
+        (:func:`impmob_uq.solver.adaptive_frequency_grid`) of the nominal system."""
+        if self.spacing != "adaptive":
+            return self.f_hz
+        import warnings
+
+        from ..solver import adaptive_frequency_grid
+
+        g = adaptive_frequency_grid(system, self.min_hz, self.max_hz, tolerance=self.tolerance,
+                                    max_points=self.points, reference_points=max(12000, 4 * self.points))
+        if not g.converged:
+            warnings.warn(f"frequency: the adaptive grid of {g.f_hz.size} points (frequency.points) misses the "
+                          f"tolerance (rms {g.rms_error:.1e}, bands {g.band_error:.1e}); raise frequency.points",
+                          UserWarning, stacklevel=2)
+        return g.f_hz
 
     @property
     def f_hz(self) -> np.ndarray:
-        """The grid [Hz], shape (points,)."""
+        """The grid [Hz], shape (points,) (log and linear spacing; adaptive: :meth:`grid`)."""
+        if self.spacing == "adaptive":
+            raise InputError("frequency.spacing = 'adaptive': the grid depends on the system; use grid(system)")
         if self.spacing == "log":
             return np.geomspace(self.min_hz, self.max_hz, self.points)
         return np.linspace(self.min_hz, self.max_hz, self.points)
@@ -125,13 +148,16 @@ def read_frequency(root: Table) -> FrequencySettings | None:
     fmin = t.number("min_hz", unit="Hz", gt=0)
     fmax = t.number("max_hz", unit="Hz", gt=0)
     n = t.integer("points", ge=2, le=200_000)
-    spacing = t.string("spacing", "log", choices=("log", "linear"))
+    spacing = t.string("spacing", "log", choices=("log", "linear", "adaptive"))
+    tol = t.number("tolerance", None, gt=0, lt=0.5)
+    if tol is not None and spacing != "adaptive":
+        t.add("tolerance", f"{tol:g} is for spacing = 'adaptive' only; spacing is {spacing!r}")
     if fmin is not None and fmax is not None and fmin >= fmax:
         t.add("max_hz", f"{fmax:g} Hz is not above min_hz = {fmin:g} Hz; expected min_hz < max_hz")
         return None
     if None in (fmin, fmax, n, spacing):
         return None
-    return FrequencySettings(fmin, fmax, n, spacing)
+    return FrequencySettings(fmin, fmax, n, spacing, tol)
 
 
 # --------------------------------------------------------------------------- units
