@@ -31,10 +31,11 @@ import numpy as np
 from ..errors import ImpmobError, InputError
 from ..progress import Progress
 from ..solver import check_frequency_grid
-from .executor import _solve_rows, evaluate_chunk, _run_tasks, DASK_CONNECT_TIMEOUT_S
+from .executor import DASK_CONNECT_TIMEOUT_S, _run_tasks, _solve_rows, evaluate_chunk
 from .preflight import check_backend
 from .reduction import FunctionContext, reduce_psd
-from .store import ChunkResult, ChunkStore, fingerprint as _fingerprint
+from .store import ChunkResult, ChunkStore
+from .store import fingerprint as _fingerprint
 
 __all__ = ["ArraySource", "StreamRunResult", "evaluate_rows", "run_stream", "run_sobol_streamed"]
 
