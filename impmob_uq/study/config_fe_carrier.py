@@ -25,7 +25,7 @@ from .config_reader import MISSING, Problems, Table
 FE_CARRIER_KINDS: tuple[str, ...] = ("calculix", "nastran_bdf", "nastran_op2")
 #: keys those kinds use beyond the common ones of config_system
 FE_CARRIER_KEYS: tuple[str, ...] = ("deck", "interface", "directions", "base_reference_m", "cache_dir",
-                                    "timeout_s", "units")
+                                    "timeout_s", "units", "conm2")
 #: keys of one ``[[carrier.interface]]`` point
 INTERFACE_KEYS: tuple[str, ...] = ("name", "node", "node_set", "position_m", "dofs", "tolerance_m")
 #: keys of config_system's [carrier] that an FE kind does not use
@@ -75,8 +75,12 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
         from ..fe.nastran_bdf import UNIT_SYSTEMS
 
         units = t.string("units", choices=tuple(UNIT_SYSTEMS))
-    elif t.has("units"):
-        t.add("units", f"not used by a carrier of kind {kind!r} (a CalculiX deck is in SI)")
+        conm2 = t.string("conm2", "mass", choices=("mass", "skip"))
+    else:
+        conm2 = "mass"
+        for k, why in (("units", "a CalculiX deck is in SI"), ("conm2", "only a Nastran deck has CONM2 cards")):
+            if t.has(k):
+                t.add(k, f"not used by a carrier of kind {kind!r} ({why})")
     points, paths = _interface(t)
     fmax = t.number("max_frequency_hz", MISSING if freq is None else 3.0 * freq.max_hz, unit="Hz", gt=0)
     dirs = t.string_list("directions", ["x", "y", "z"], choices=DIRECTIONS)
@@ -93,7 +97,7 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
         if t.has(k):
             t.add(k, f"not used by a carrier of kind {kind!r} (the deck gives the model and its mass)")
     if deck is None or not points or None in points or None in (fmax, dirs, ref, timeout) \
-            or (dkey is not None and dval is None) or (kind == "nastran_bdf" and units is None):
+            or (dkey is not None and dval is None) or (kind == "nastran_bdf" and None in (units, conm2)):
         return None, {}
     cache_dir = t.base_dir / DEFAULT_CACHE_DIR
     if cache_text is not None:
@@ -107,7 +111,8 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
         from ..fe.nastran_bdf import convert_bdf
 
         try:
-            conv = convert_bdf(deck, cache_dir / f"{deck.stem}-ccx", units=units)
+            conv = convert_bdf(deck, cache_dir / f"{deck.stem}-ccx{'-noconm2' if conm2 == 'skip' else ''}",
+                               units=units, conm2=conm2)
         except InputError as exc:
             t.add("deck", str(exc))
             return None, {}
@@ -117,13 +122,21 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
     except InputError as exc:
         t.add("deck", str(exc))
         return None, {}
-    if model is None and dkey is not None:
+    beta = t.number("stiffness_damping_beta_s", None, unit="s", gt=0)
+    rayleigh = beta is not None and dkey is None  # modal damping of C = beta K: xi_n = beta omega_n / 2
+    if rayleigh and model == "hysteretic":
+        t.add("damping_model", "'hysteretic' with stiffness_damping_beta_s and no damping value; give damping or "
+              "q, or leave damping_model out (viscous, xi_n = beta omega_n / 2)")
+        return None, {}
+    if model is None and (dkey is not None or rayleigh):
         model = "viscous"
     damping = None
     if dkey == "damping":
         damping = dval
     elif dkey == "q":
         damping = 0.5 / dval if model == "viscous" else 1.0 / dval
+    elif rayleigh:
+        damping = 0.01  # placeholder of the build; replaced below by beta omega_n / 2
     elif dm.structural_damping and model == "viscous":
         t.add("damping_model", "'viscous' with the deck's *DAMPING, STRUCTURAL and no damping value; give damping "
               "or q, or leave damping_model out (hysteretic, the deck's loss factor)")
@@ -146,6 +159,11 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix"):
     except FEError as exc:
         t.add("deck", str(exc))
         return None, {}
+    if rayleigh:
+        import numpy as np
+        from dataclasses import replace
+
+        carrier = replace(carrier, damping=beta * np.pi * np.asarray(carrier.natural_frequency_hz))
     out = {k: meta[k] for k in ("source", "provenance", "report") if k in meta}
     if bdf is not None:
         out["source"] = f"Nastran deck {bdf.name} ({units}) converted to CalculiX (impmob_uq.fe.nastran_bdf)"

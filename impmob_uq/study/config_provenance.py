@@ -36,7 +36,7 @@ PROVENANCE_KINDS = ("paper", "fe_model", "measured", "assumption", "synthetic")
 #: kind of an input whose study file or data file does not say where it comes from
 UNSTATED = "unstated"
 
-_LINE_RE = re.compile(r"^\s*#\s*provenance\s*:\s*(.*?)\s*$", re.IGNORECASE)
+_LINE_RE = re.compile(r"^\s*[#$]\s*provenance\s*:\s*(.*?)\s*$", re.IGNORECASE)  # "$": a Nastran comment
 _HEAD_LINES = 40  # a CSV file's provenance line is among its first lines
 
 

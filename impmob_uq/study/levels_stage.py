@@ -59,14 +59,16 @@ def level_channels(unit, direction: str | None = None):
     """The channels a unit's levels are derived from: ``(dof, accel, force, free_accel)`` keys
     of :meth:`~impmob_uq.solver.Channels.index`.
 
-    * a unit on one point: its first interface DOF (the test axis of a one-DOF unit);
+    * a unit on one point: its interface DOF along the base-input ``direction`` when it has one
+      (a 3- or 6-DOF unit under a load case), else its first interface DOF (a one-DOF unit);
     * a unit on several feet (rigid base, ``attachment``): its reference point, the base motion a
       shaker test imposes on the unit, along the base-input ``direction`` when the unit has that
       translation (else its first reference translation); the bare-carrier channel is the first
       foot DOF along the same axis (the carrier at the unit's footprint without the unit).
     """
     if unit.attachment is None:
-        dof = unit.interface_dofs[0]
+        dofs = unit.interface_dofs
+        dof = next((d for d in dofs if len(dofs) > 1 and d.rsplit(".", 1)[-1] == direction), dofs[0])
         return (dof, *({"unit": unit.name, "quantity": q, "dof": dof} for q in ("accel", "force", "free_accel")))
     refs = list(unit.reference_dofs)
     trans = [d for d in refs if d.rsplit(".", 1)[-1] in ("x", "y", "z")] or refs
@@ -204,7 +206,8 @@ def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -
             try:
                 fl = derive_force_limits(f, lv, u, basis="qualification",
                                          carrier_frequency_hz=np.asarray(car.natural_frequency_hz),
-                                         carrier_mode_shape=np.asarray(car.mode_shapes[:, car.dof_index(dof)]))
+                                         carrier_mode_shape=np.asarray(car.mode_shapes[:, car.dof_index(dof)]),
+                                         dof_index=u.interface_dofs.index(dof))
             except Exception as exc:  # noqa: BLE001 - a force-limit failure must not lose the study
                 forces.append({"unit": u.name, "error": str(exc)})
             else:

@@ -150,6 +150,7 @@ def build() -> tuple[str, dict]:
 
     head = [
         "$ bus.bdf: generic small spacecraft bus for impmob_uq (studies/bus_bdf/make_bus.py writes it)",
+        "$ provenance: assumption: generic small bus invented for the bus_bdf study, no real spacecraft",
         "$ units mm-N-t (mm, N, tonne, s); launcher interface: the eight bolt grids of the base ring",
         "SOL 103", "CEND", "TITLE = generic bus, base held at the bolts", "SPC = 1", "METHOD = 1",
         "DISP(PLOT) = ALL", "SPCFORCES(PLOT) = ALL", "MEFFMASS(PLOT,PARTFAC) = YES", "BEGIN BULK",
