@@ -210,7 +210,7 @@ class Study(StudyIdentity):
                          zip(self.designs.items(), self.expected_runs().values()))
         lines = [
             f"study {self.info.name!r} ({self.file_name}, sha256 {self.sha256[:12]})",
-            f"grid: {self.frequency.points} {self.frequency.spacing} points "
+            f"grid: {self.f_hz.size} {self.frequency.spacing} points "
             f"{self.frequency.min_hz:g}-{self.frequency.max_hz:g} Hz",
             f"carrier: {self.carrier.kind}, {self.carrier.n_modes} modes up to "
             f"{float(self.system.carrier.natural_frequency_hz.max()):.1f} Hz, "
