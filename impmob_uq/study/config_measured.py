@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import InputError
+from .config_reader import unit_damping_ratios
 
 #: the keys of the two kinds, beyond those a "modes" unit has (name, kind, position_m,
 #: total_mass_kg, q, damping, description, source)
@@ -62,21 +63,6 @@ def _format(t, path: Path | None, choices, extensions) -> str | None:
     if fmt is None:
         t.add("format", f"missing, and the extension of {path.name!r} does not tell; expected one of {list(choices)}")
     return fmt
-
-
-def _damping(t, n_modes: int, required: bool = True):
-    key = t.exclusive(("q", "damping"), required=required, what=" (Q or viscous damping ratio of the modes)")
-    if key is None:
-        return None
-    value = t.raw(key)
-    if isinstance(value, list):
-        vals = t.number_list(key, length=n_modes, gt=0, le=None if key == "q" else 1.0)
-    else:
-        v = t.number(key, gt=0, le=None if key == "q" else 1.0)
-        vals = None if v is None else [v] * n_modes
-    if vals is None:
-        return None
-    return [0.5 / v for v in vals] if key == "q" else vals
 
 
 # --------------------------------------------------------------------------- measured
@@ -242,7 +228,7 @@ def read_craig_bampton_unit(t, name: str | None, plate: bool):
         except InputError as exc:
             t.add("punch_file", str(exc))
             return None
-    xi = _damping(t, cb.n_modes)
+    xi = unit_damping_ratios(t, cb.n_modes)
     keep = list(range(cb.n_boundary))
     if dofs_filter is not None:
         keep = [i for i, d in enumerate(cb.boundary_dofs) if d.rsplit(".", 1)[-1] in dofs_filter]

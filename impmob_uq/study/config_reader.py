@@ -376,3 +376,20 @@ class Table:
 
 def _spellings(unit: str) -> set[str]:
     return set(UNIT_FACTORS.get(unit, {unit: 1.0}))
+
+
+def unit_damping_ratios(t: Table, n_modes: int, *, required: bool = True) -> list[float] | None:
+    """Per-mode viscous damping ratios of a unit from ``q`` or ``damping`` (one value, or one per
+    mode; xi = 1 / (2 Q)), None with the problem recorded."""
+    key = t.exclusive(("q", "damping"), required=required, what=" (Q or viscous damping ratio of the modes)")
+    if key is None:
+        return None
+    value = t.raw(key)
+    if isinstance(value, list):
+        vals = t.number_list(key, length=n_modes, gt=0, le=None if key == "q" else 1.0)
+    else:
+        v = t.number(key, gt=0, le=None if key == "q" else 1.0)
+        vals = None if v is None else [v] * n_modes
+    if vals is None:
+        return None
+    return [0.5 / v for v in vals] if key == "q" else vals

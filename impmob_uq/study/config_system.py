@@ -17,7 +17,7 @@ import pandas as pd
 from ..errors import InputError
 from ..model import DAMPING_MODELS, Carrier, CoupledSystem, EquipmentUnit, Excitation, Source
 from .config_provenance import Provenance, file_row, modes_summary, source_rows
-from .config_reader import MISSING, Problems, Table, suggest
+from .config_reader import MISSING, Problems, Table, suggest, unit_damping_ratios
 from .config_fe_carrier import FE_CARRIER_KEYS, FE_CARRIER_KINDS, read_fe_carrier
 from .config_units import UNIT_KIND_KEYS, UNIT_KINDS, read_unit_kind, reject_kind_keys
 
@@ -161,22 +161,6 @@ def read_frequency(root: Table) -> FrequencySettings | None:
 
 
 # --------------------------------------------------------------------------- units
-def _damping_of(t: Table, n_modes: int, *, required: bool) -> list[float] | None:
-    """Per-mode viscous damping ratios from ``q`` or ``damping`` (scalar or one per mode)."""
-    key = t.exclusive(("q", "damping"), required=required, what=" (Q or viscous damping ratio of the modes)")
-    if key is None:
-        return None
-    value = t.raw(key)
-    if isinstance(value, list):
-        vals = t.number_list(key, length=n_modes, gt=0, le=None if key == "q" else 1.0)
-    else:
-        v = t.number(key, gt=0, le=None if key == "q" else 1.0)
-        vals = None if v is None else [v] * n_modes
-    if vals is None:
-        return None
-    return [0.5 / v for v in vals] if key == "q" else vals
-
-
 def _read_modes_csv(t: Table, path: Path) -> tuple[list[float], list[float], list[float] | None] | None:
     try:
         df = pd.read_csv(path, comment="#", skipinitialspace=True)
@@ -275,7 +259,7 @@ def _read_unit(t: Table, plate: bool, names_seen: set[str]) -> _UnitSpec | None:
                 freqs, masses, zeta = got
     if freqs is not None:
         if zeta is None or t.has("q") or t.has("damping"):
-            zeta = _damping_of(t, len(freqs), required=zeta is None)
+            zeta = unit_damping_ratios(t, len(freqs), required=zeta is None)
         if total is not None and sum(masses) > total * (1 + 1e-9):
             t.add("total_mass_kg", f"{total:g} kg is less than the sum of the effective masses "
                   f"{sum(masses):.6g} kg; expected total_mass_kg >= sum of effective masses")

@@ -10,24 +10,19 @@ table and returns a builder, or ``None`` when the table has problems. A builder 
 * ``build(carrier)`` -> the unit object (raises :class:`~impmob_uq.errors.InputError`).
 
 Kind ``"effective_mass_table"`` is read here (keys in ``docs/study_file_units.md``); kinds
-``"measured"`` and ``"craig_bampton"`` by :mod:`.config_measured` when it is installed.
+``"measured"`` and ``"craig_bampton"`` by :mod:`.config_measured`.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
-from typing import Any, Callable
 
 import numpy as np
 
 from ..equipment.rigid import RIGID_DOFS
 from ..errors import InputError
 
-try:  # the measured and Craig-Bampton kinds (their own module)
-    from .config_measured import MEASURED_UNIT_KEYS
-except ImportError:  # pragma: no cover - before that module exists
-    MEASURED_UNIT_KEYS = ()
+from .config_measured import MEASURED_UNIT_KEYS, UnitBuilder, read_craig_bampton_unit, read_measured_unit
 
 #: keys of an effective-mass-table unit beyond those of a "modes" unit
 EFFECTIVE_MASS_KEYS: tuple[str, ...] = ("dofs", "point", "mass_kg", "cg_m", "inertia_kg_m2", "rigid_mass_matrix",
@@ -51,22 +46,6 @@ PLATE_DOFS = ("z",)
 PLATE_UNIT_DOFS = ("z", "rx", "ry")
 
 
-@dataclass
-class UnitBuilder:
-    """A unit read from a study file: ``build(carrier)`` makes it (see the module docstring)."""
-
-    name: str
-    path: str
-    n_modes: int | None
-    dofs: list[str]
-    points: list[tuple[str, list[float]]]
-    make: Callable[[Any], Any] = field(repr=False)
-    notes: list[str] = field(default_factory=list)
-
-    def build(self, carrier):
-        return self.make(carrier)
-
-
 def reject_kind_keys(t, kind: str = "modes") -> None:
     """Record a problem for every key of the other unit kinds in a unit of kind ``kind``."""
     for key in UNIT_KIND_KEYS:
@@ -81,12 +60,7 @@ def read_unit_kind(t, kind: str, name: str | None, plate: bool):
     if kind == "effective_mass_table":
         return read_effective_mass_unit(t, name, plate)
     if kind in ("measured", "craig_bampton"):
-        try:
-            from . import config_measured
-        except ImportError:
-            t.add("kind", f"{kind!r}: unit kind not available in this installation")
-            return None
-        reader = config_measured.read_measured_unit if kind == "measured" else config_measured.read_craig_bampton_unit
+        reader = read_measured_unit if kind == "measured" else read_craig_bampton_unit
         return reader(t, name, plate)
     t.add("kind", f"{kind!r}: unit kind not available")
     return None
