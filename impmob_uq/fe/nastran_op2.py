@@ -31,7 +31,12 @@ Where something is missing the error names the case-control request that writes 
 (``DISP(PLOT) = ALL``, ``MEFFMASS(PLOT,PARTFAC) = YES``, ``SPCFORCES(PLOT) = ALL``).
 The carrier mass comes from ``mass_kg``, else ``MEFFMASS``'s rigid-body mass (``RBMASS``),
 else the grid point weight generator (``PARAM,GRDPNT``; ``wtmass`` converts its weight units).
-No static compliance is read (an OP2 of modes holds none): the carrier has no residual term.
+The static compliance G of Eq. 20 (the residual of the truncated modes) is not in an OP2 of modes;
+:func:`read_op2_static_compliance` reads it from a second OP2, of a SOL 101 run of the same model
+held the same way, with one subcase per interface DOF loaded by a force or moment there
+(``DISP(PLOT) = ALL`` and ``OLOAD(PLOT) = ALL`` in its case control): with the applied loads F
+and the displacements U at the interface DOFs of every subcase (basic frame, SI), U = G F gives
+G = U F^+ (any load sizes and directions, F of full rank).
 """
 
 from __future__ import annotations
@@ -49,7 +54,8 @@ from ..io.nastran import pynastran, quiet
 from ..model import DAMPING_MODELS, Carrier
 from .nastran_bdf import UnitSystem, _local_axes, unit_system
 
-__all__ = ["DOF_NAMES", "Op2CarrierReport", "Op2Modes", "carrier_from_op2", "read_op2_modes"]
+__all__ = ["DOF_NAMES", "Op2CarrierReport", "Op2Modes", "carrier_from_op2", "read_op2_modes",
+           "read_op2_static_compliance"]
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 #: a mode whose frequency is below this fraction of the highest one in the file is a rigid-body mode
@@ -270,6 +276,106 @@ def read_op2_modes(op2_path: str | os.PathLike, *, units: str, grids: Sequence[i
     return _modes_from(res, us, grids, subcase, bdf_path)[0]
 
 
+# --------------------------------------------------------------------------- static compliance
+#: a load component below this fraction of a subcase's largest is zero (float32 output)
+LOAD_ZERO = 1e-6
+#: largest relative asymmetry of G = U F^+ accepted (float32 output: ~1e-7; frames or units
+#: mixed up: order 1)
+G_ASYMMETRY = 1e-3
+
+
+def read_op2_static_compliance(op2_path: str | os.PathLike, interface: Mapping[str, tuple], *, units: str,
+                               bdf_path: str | os.PathLike | None = None) -> tuple[np.ndarray, list[str]]:
+    """Static compliance G between the interface DOFs (Eq. 20) from a SOL 101 OP2 of unit loads.
+
+    The run is the carrier's model held at its base, with one subcase per interface DOF
+    (or any set of subcases whose loads span the interface DOFs), and ``DISP(PLOT) = ALL``,
+    ``OLOAD(PLOT) = ALL`` in its case control. The applied loads (OLOAD) and displacements
+    (OUGV1) of every subcase are turned to the basic frame (the GRIDs' CD frames from the OP2's
+    geometry or ``bdf_path``) and to SI; the loads must act on the interface DOFs only. With
+    F (n_dof x n_subcases) and U the same shape, U = G F, so G = U F^+ (least squares when there
+    are more subcases than DOFs).
+
+    Parameters
+    ----------
+    op2_path : path of the SOL 101 OP2
+    interface : mapping ``{point name: (GRID id, dofs)}``, as for :func:`carrier_from_op2`
+    units : str
+        The run's unit system.
+    bdf_path : path, optional
+
+    Returns
+    -------
+    G : (n_dof, n_dof) [m/N, rad/(N m), m/(N m), rad/N], symmetric
+        In the order of the DOF labels ``"<point>.<dof>"``.
+    notes : list of str
+    """
+    us = unit_system(units)
+    res = _read(op2_path)
+    if not res.displacements:
+        raise InputError("static_op2: no displacements in the file; add DISP(PLOT) = ALL to the case control of the "
+                         "SOL 101 run")
+    if not res.load_vectors:
+        raise InputError("static_op2: no applied loads in the file; add OLOAD(PLOT) = ALL to the case control of the "
+                         "SOL 101 run (they tell which interface DOF each subcase loads)")
+    cols = []  # (grid, component 0..5) of every interface DOF
+    for name, (grid, dofs) in interface.items():
+        dofs = (dofs,) if isinstance(dofs, str) else tuple(dofs)
+        cols += [(int(grid), DOF_NAMES.index(d)) for d in dofs]
+    grids = list(dict.fromkeys(g for g, _ in cols))
+    subcases = sorted(res.displacements)
+    missing_loads = [sc for sc in subcases if sc not in res.load_vectors]
+    if missing_loads:
+        raise InputError(f"static_op2: subcases {missing_loads} have displacements but no OLOAD output; add "
+                         "OLOAD(PLOT) = ALL above the subcases")
+    # translations [length] -> m, rotations [rad]; forces [force] -> N, moments [force length] -> N m
+    su = np.array([us.length_m] * 3 + [1.0] * 3)
+    sf = np.array([us.force_n] * 3 + [us.force_n * us.length_m] * 3)
+    u_cols, f_cols = [], []
+    for sc in subcases:
+        disp, load = res.displacements[sc], res.load_vectors[sc]
+        d_nodes = np.asarray(disp.node_gridtype[:, 0], dtype=int)
+        l_nodes = np.asarray(load.node_gridtype[:, 0], dtype=int)
+        d_index = {int(g): j for j, g in enumerate(d_nodes)}
+        absent = [g for g in grids if g not in d_index]
+        if absent:
+            raise InputError(f"static_op2: subcase {sc} holds no displacement of GRID {absent[:10]}; request them with "
+                             "DISP(PLOT) = ALL (or a SET holding them)")
+        axes, _, _ = _frames(res, sorted(set(grids) | {int(g) for g in l_nodes}), bdf_path)
+        u = _to_basic(np.asarray(disp.data)[-1:, [d_index[g] for g in grids], :], np.asarray(grids), axes)[0] * su
+        f = _to_basic(np.asarray(load.data)[-1:], l_nodes, axes)[0] * sf  # (n_nodes, 6), SI
+        big = np.abs(f).max() if f.size else 0.0
+        if big == 0.0:
+            raise InputError(f"static_op2: subcase {sc} applies no load")
+        on = set(cols)
+        stray = [(int(g), k) for j, g in enumerate(l_nodes) for k in range(6)
+                 if abs(f[j, k]) > LOAD_ZERO * big and (int(g), k) not in on]
+        if stray:
+            g, k = stray[0]
+            raise InputError(f"static_op2: subcase {sc} loads GRID {g} {DOF_NAMES[k]} (basic frame), which is not an "
+                             f"interface DOF ({len(stray)} such components); expected loads on the interface DOFs only")
+        l_index = {int(g): j for j, g in enumerate(l_nodes)}
+        f_cols.append([f[l_index[g], k] if g in l_index else 0.0 for g, k in cols])
+        u_cols.append([u[grids.index(g), k] for g, k in cols])
+    fm, um = np.array(f_cols).T, np.array(u_cols).T  # (n_dof, n_sub)
+    sv = np.linalg.svd(fm, compute_uv=False)
+    if fm.shape[1] < fm.shape[0] or sv[-1] <= 1e-9 * sv[0]:
+        loaded = np.abs(fm).max(axis=1) > 0
+        names = [f"{g}.{DOF_NAMES[k]}" for (g, k), on_ in zip(cols, loaded) if not on_]
+        raise InputError(f"static_op2: the {fm.shape[1]} subcases' loads do not span the {fm.shape[0]} interface DOFs"
+                         + (f" (never loaded: GRID.dof {names})" if names else " (loads not independent)")
+                         + "; expected one subcase per interface DOF")
+    g = um @ np.linalg.pinv(fm)
+    asym = float(np.abs(g - g.T).max() / np.abs(g).max())
+    if asym > G_ASYMMETRY:
+        raise InputError(f"static_op2: the compliance U F^+ is not symmetric (relative asymmetry {asym:.3g}): the "
+                         "loads or displacements are not in the frames read (pass bdf_path), or the run is not the "
+                         "carrier's model held at its base")
+    notes = [f"static compliance G of Eq. 20 from {Path(op2_path).name}: {fm.shape[1]} SOL 101 subcases, "
+             f"relative asymmetry {asym:.2g} (symmetrized)"]
+    return 0.5 * (g + g.T), notes
+
+
 # --------------------------------------------------------------------------- carrier
 def _rigid_vector(direction: str, x_m: np.ndarray | None, ref_m: np.ndarray) -> np.ndarray:
     """(n, 6) motion of points at x_m for a unit base motion along ``direction`` about ref_m."""
@@ -299,7 +405,8 @@ def carrier_from_op2(op2_path: str | os.PathLike, interface: Mapping[str, tuple]
                      max_frequency_hz: float | None = None, directions: Sequence[str] = ("x", "y", "z"),
                      base_reference_m=(0.0, 0.0, 0.0), damping=0.0, damping_model: str = "viscous",
                      mass_kg: float | None = None, wtmass: float = 1.0, subcase: int | None = None,
-                     bdf_path: str | os.PathLike | None = None) -> tuple[Carrier, Op2CarrierReport]:
+                     bdf_path: str | os.PathLike | None = None,
+                     static_op2: str | os.PathLike | None = None) -> tuple[Carrier, Op2CarrierReport]:
     """Carrier at the interface GRIDs of a SOL 103 run held at its base (module docstring).
 
     Parameters
@@ -326,6 +433,10 @@ def carrier_from_op2(op2_path: str | os.PathLike, interface: Mapping[str, tuple]
     subcase : int, optional
     bdf_path : path, optional
         The deck, for CD frames and positions when the OP2 has no geometry.
+    static_op2 : path, optional
+        A SOL 101 OP2 of unit loads at the interface DOFs: the static compliance G of Eq. 20,
+        so that the carrier has the residual of the truncated modes
+        (:func:`read_op2_static_compliance`). Without it the carrier has no residual term.
 
     Returns
     -------
@@ -485,7 +596,12 @@ def carrier_from_op2(op2_path: str | os.PathLike, interface: Mapping[str, tuple]
         else np.asarray(damping, dtype=float)
     if eta.shape != (int(keep.sum()),):
         raise InputError(f"damping: {np.shape(damping)} values; expected one or {int(keep.sum())} (the kept modes)")
+    static = None
+    if static_op2 is not None:
+        static, more = read_op2_static_compliance(static_op2, points, units=units, bdf_path=bdf_path)
+        notes += more
     carrier = Carrier(
+        static_compliance=static,
         natural_frequency_hz=f[keep],
         damping=eta,
         mode_shapes=shapes[keep],
@@ -506,6 +622,7 @@ def carrier_from_op2(op2_path: str | os.PathLike, interface: Mapping[str, tuple]
         max_frequency_hz=None if max_frequency_hz is None else float(max_frequency_hz),
         participation_source=source, mass_kg=mass, mass_source=mass_source, kept_fraction=kept,
         frames=modes.frames, notes=notes)
-    notes.append("no static compliance in an OP2 of modes: the carrier has no residual term (keep modes well above "
-                 "the top frequency)")
+    if static is None:
+        notes.append("no static compliance (static_op2): the carrier has no residual term (keep modes well above the "
+                     "top frequency, or give a SOL 101 OP2 of unit loads at the interface DOFs)")
     return carrier, report
