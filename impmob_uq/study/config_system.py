@@ -18,8 +18,10 @@ from ..errors import InputError
 from ..model import DAMPING_MODELS, Carrier, CoupledSystem, EquipmentUnit, Excitation, Source
 from .config_provenance import Provenance, file_row, modes_summary, source_rows
 from .config_reader import MISSING, Problems, Table, suggest, unit_damping_ratios
-from .config_fe_carrier import FE_CARRIER_KEYS, FE_CARRIER_KINDS, read_fe_carrier
-from .config_units import UNIT_KIND_KEYS, UNIT_KINDS, read_unit_kind, reject_kind_keys
+from .config_fe_carrier import FE_CARRIER_KEYS, FE_CARRIER_KINDS, Conm2Anchor, check_anchor_mass, read_fe_carrier, \
+    refuse_anchors
+from .config_units import (ANCHOR_KEYS, UNIT_KIND_KEYS, UNIT_KINDS, read_unit_anchor, read_unit_kind, reject_kind_keys,
+                           set_anchor_position)
 
 __all__ = ["FrequencySettings", "CarrierSettings", "read_frequency", "read_system"]
 
@@ -34,7 +36,7 @@ _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "le
                  "direction", "points", "surface_spacing_m", "description", "source") + FE_CARRIER_KEYS
 _POINT_KEYS = ("name", "position_m")
 _UNIT_KEYS = ("kind", "name", "dof", "position_m", "total_mass_kg", "residual_mass_kg", "modes", "modes_file",
-              "q", "damping", "description", "source") + UNIT_KIND_KEYS
+              "q", "damping", "description", "source") + UNIT_KIND_KEYS + ANCHOR_KEYS
 _EXC_KEYS = ("direction", "spec", "start", "segments", "psd_file", "generic", "scale_db", "name",
              "forces", "coherence", "acoustic", "source")
 _ACOUSTIC_KEYS = ("spl", "bands", "oaspl_db", "field", "sound_speed_m_s", "density_kg_m3", "blocking_factor",
@@ -138,6 +140,8 @@ class _UnitSpec:
     #: a unit of another kind (config_units.read_unit_kind): has .name, .path, .n_modes, .dofs,
     #: .points [(dof label, [x, y] m)] for a plate carrier, and .build(carrier) -> unit
     builder: object | None = None
+    #: the CONM2 of a Nastran deck carrier the unit stands for (``conm2 = <eid>``), or None
+    conm2: int | None = None
 
 
 # --------------------------------------------------------------------------- frequency
@@ -208,13 +212,14 @@ def _read_unit(t: Table, plate: bool, names_seen: set[str]) -> _UnitSpec | None:
         else:
             names_seen.add(name)
     kind = t.string("kind", "modes", choices=UNIT_KINDS)
+    anchor = read_unit_anchor(t)  # conm2 = <eid>: the CONM2 of a Nastran deck carrier the unit stands for
     if kind is None:
         return None
     if kind != "modes":
         builder = read_unit_kind(t, kind, name, plate)
         if name is None:
             return None
-        return _UnitSpec(name, None, None, t.path, None, None, None, builder)
+        return _UnitSpec(name, None, None, t.path, None, None, None, builder, anchor)
     reject_kind_keys(t)  # keys of the other kinds (config_units)
     dof = t.string("dof", f"{name}.z" if name else None)
     position = None
@@ -267,7 +272,13 @@ def _read_unit(t: Table, plate: bool, names_seen: set[str]) -> _UnitSpec | None:
     if name is None:
         return None
     modes = None if None in (dof, freqs, zeta) or (plate and position is None) else list(zip(freqs, masses, zeta))
-    return _UnitSpec(name, dof, position, t.path, modes, total, resid)
+    return _UnitSpec(name, dof, position, t.path, modes, total, resid, conm2=anchor)
+
+
+def unit_anchors(specs) -> list[Conm2Anchor]:
+    """The units that name a CONM2 (``conm2 = <eid>``), with their carrier DOF labels."""
+    return [Conm2Anchor(s.name, s.path, s.conm2, tuple(s.builder.dofs if s.builder is not None else [s.dof]))
+            for s in specs if s.conm2 is not None and (s.builder is not None or s.dof is not None)]
 
 
 # --------------------------------------------------------------------------- carrier
@@ -787,6 +798,9 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
 
     carrier, meta = None, {}
     use_residual = max_f = damped = None
+    anchors = unit_anchors(specs)  # units on CONM2s of a Nastran deck (conm2 = <eid>)
+    if anchors and kind is not None and kind not in FE_CARRIER_KINDS:
+        refuse_anchors(problems, anchors, f"the carrier is of kind {kind!r}")
     if ct is not None and kind is not None:
         use_residual = ct.boolean("use_residual", True)
         damped = ct.boolean("damped_residual", None)  # None: the model's default (on for hysteretic)
@@ -807,7 +821,7 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
             max_f = None if carrier is None else float(carrier.natural_frequency_hz.max())
         else:
             if kind in FE_CARRIER_KINDS:  # the analyst's own FE model (config_fe_carrier)
-                carrier, meta = read_fe_carrier(ct, kind, freq)
+                carrier, meta = read_fe_carrier(ct, kind, freq, anchors=anchors, unit_names=[s.name for s in named])
             else:
                 carrier, meta = _file_carrier(ct) if kind == "file" else _table_carrier(ct)
             max_f = ct.number("max_frequency_hz", None, unit="Hz", gt=0)
@@ -837,24 +851,39 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
 
     # units on the carrier DOFs
     units = []
+    c2 = meta.pop("_conm2", None)  # conm2 = "units": the anchors' CONM2s and the rigid CONM2 units
     if carrier is not None:
         for s in specs:
+            anchor = None if c2 is None else c2.anchors.get(s.name)
+            if anchor is not None and s.builder is not None:
+                msg = set_anchor_position(s.builder, anchor["position_m"])
+                if msg:
+                    problems.add(f"{s.path}.reference_m", msg)
+                    continue
+            n_before = len(units)
             if s.builder is not None:
                 try:
                     units.append(s.builder.build(carrier))
                 except InputError as exc:
                     problems.add(s.path, str(exc))
                 notes += [f"units.{s.name}: {n}" for n in getattr(s.builder, "notes", ())]
-                continue
-            if s.dof not in carrier.dof_labels:
+            elif s.dof not in carrier.dof_labels:
                 problems.add(f"{s.path}.dof", f"{s.dof!r} is not a carrier DOF{suggest(s.dof, carrier.dof_labels)}; "
                              f"carrier DOFs are {list(carrier.dof_labels)}")
-                continue
-            try:
-                units.append(EquipmentUnit.from_modes(s.name, s.dof, s.modes, total_mass_kg=s.total_mass_kg,
-                                                      residual_mass_kg=s.residual_mass_kg))
-            except InputError as exc:
-                problems.add(s.path, str(exc))
+            else:
+                try:
+                    units.append(EquipmentUnit.from_modes(s.name, s.dof, s.modes, total_mass_kg=s.total_mass_kg,
+                                                          residual_mass_kg=s.residual_mass_kg))
+                except InputError as exc:
+                    problems.add(s.path, str(exc))
+            if anchor is not None and len(units) > n_before:
+                bad, note = check_anchor_mass(units[-1], anchor)
+                if bad:
+                    problems.add(f"{s.path}.conm2", bad)
+                elif note:
+                    notes.append(f"units.{s.name}: {note}")
+        if c2 is not None:
+            notes += list(c2.notes)
         used = {}
         for s in specs:
             for d in (s.builder.dofs if s.builder is not None else [s.dof]):
@@ -899,14 +928,22 @@ def read_system(root: Table, freq: FrequencySettings | None, provenance: list | 
                              + (" (on a plate carrier give position_m)" if plate else ""))
                 exc = None
 
-    if not root.has("units"):
+    rigid = [] if c2 is None else list(c2.rigid)
+    if not root.has("units") and not rigid:
         problems.add("units", "missing; expected one or more [[units]] tables")
     source = meta.pop("_source", None)
     settings = None
     if carrier is not None:
         settings = CarrierSettings(kind, source, max_f, bool(use_residual), carrier.n_modes, meta, bool(damped))
+    if rigid:  # the deck's CONM2s no unit names: rigid units (no modes) at their grids
+        unit_modes.update({u.name: 0 for u in rigid})
+        if provenance is not None:
+            deck = str(ct.raw("deck", ""))
+            provenance += [Provenance(f"unit {name}", value, f"CONM2 of the carrier deck {deck} (rigid unit)",
+                                      "fe_model") for name, value in c2.provenance]
     if carrier is None or exc is None or len(units) != len(unit_tables):
         return None, settings, unit_modes, notes
+    units += rigid
     sources, coherence, _ = exc
     try:
         excitation = Excitation(tuple(Source(k, loc, psd, scale, fld) for k, loc, psd, scale, fld in sources),

@@ -11,6 +11,12 @@ table and returns a builder, or ``None`` when the table has problems. A builder 
 
 Kind ``"effective_mass_table"`` is read here (keys in ``docs/study_file_units.md``); kinds
 ``"measured"`` and ``"craig_bampton"`` by :mod:`.config_measured`.
+
+A unit of any kind may name a CONM2 of a Nastran deck carrier as its anchor (``conm2 = <eid>``,
+:func:`read_unit_anchor`, with ``[carrier] conm2 = "units"``): its interface point is then that
+CONM2's grid (:mod:`.config_fe_carrier` places it), and an effective-mass table's ``reference_m``
+defaults to the grid's position (:func:`set_anchor_position`). The CONM2s no unit names become
+rigid units (:func:`rigid_conm2_unit`).
 """
 
 from __future__ import annotations
@@ -36,6 +42,10 @@ FOOT_KEYS: tuple[str, ...] = ("name", "position_m", "dofs", "point")
 UNIT_KINDS: tuple[str, ...] = ("modes", "effective_mass_table", "measured", "craig_bampton")
 #: keys the other kinds use, beyond those of a "modes" unit
 UNIT_KIND_KEYS: tuple[str, ...] = tuple(dict.fromkeys(EFFECTIVE_MASS_KEYS + tuple(MEASURED_UNIT_KEYS)))
+#: keys every unit kind takes: ``conm2``, the CONM2 of a Nastran deck carrier the unit stands for
+ANCHOR_KEYS: tuple[str, ...] = ("conm2",)
+#: an anchored effective-mass table's ``reference_m`` must lie this close to the CONM2's grid [m]
+ANCHOR_TOLERANCE_M = 1e-3
 
 #: keys of a "modes" unit (config_system._UNIT_KEYS without the other kinds' keys)
 _MODES_UNIT_KEYS = ("kind", "name", "dof", "position_m", "total_mass_kg", "residual_mass_kg", "modes", "modes_file",
@@ -64,6 +74,77 @@ def read_unit_kind(t, kind: str, name: str | None, plate: bool):
         return reader(t, name, plate)
     t.add("kind", f"{kind!r}: unit kind not available")
     return None
+
+
+# --------------------------------------------------------------------------- CONM2 anchors and rigid units
+def read_unit_anchor(t) -> int | None:
+    """``conm2 = <eid>`` of a ``[[units]]`` table (any kind), or None when absent or bad (recorded)."""
+    if not t.has("conm2"):
+        return None
+    return t.integer("conm2", ge=1)
+
+
+def set_anchor_position(builder, position_m) -> str | None:
+    """Tell an anchored unit's builder where its CONM2's grid is [m, basic frame].
+
+    An effective-mass table without ``reference_m`` takes the grid as its reference point; with
+    one, it must lie within :data:`ANCHOR_TOLERANCE_M` of the grid. Returns the problem (a
+    message for the unit's ``reference_m``) or None. Other kinds have no reference point.
+    """
+    hook = getattr(builder, "anchor_reference", None)
+    return None if hook is None else hook(np.asarray(position_m, dtype=float))
+
+
+def unit_mass_kg(unit) -> float | None:
+    """A unit's mass [kg]: its ``total_mass_kg``, else the largest translational diagonal term of
+    its rigid mass (a "modes" unit: the effective masses plus the residual), else None."""
+    if getattr(unit, "total_mass_kg", None) is not None:
+        return float(unit.total_mass_kg)
+    try:
+        rigid = np.asarray(unit.rigid_mass, dtype=float)
+    except (AttributeError, NotImplementedError, TypeError, ValueError):
+        return None
+    labels = list(unit.reference_dofs)
+    trans = [i for i, d in enumerate(labels) if d.rsplit(".", 1)[-1] in ("x", "y", "z")]
+    if rigid.ndim != 2 or not trans:
+        return None
+    return float(max(rigid[i, i] for i in trans))
+
+
+def rigid_conm2_unit(name: str, point: str, mass_kg: float, cg_m, inertia_kg_m2, reference_m, dofs):
+    """A rigid unit (no modes) of a deck's CONM2: its 6 x 6 rigid mass about ``reference_m`` (the
+    grid, :func:`~impmob_uq.equipment.rigid.rigid_mass_matrix`: mass, CG offset, inertia about the
+    CG) on the DOFs ``dofs`` of point ``point`` (the others are not coupled: on a grid without
+    rotations, the offset's rotational coupling and the inertia are not in the model).
+
+    With a positive definite inertia the unit keeps its :class:`~impmob_uq.equipment.rigid.RigidBody`
+    (mass, CG and inertia can be sampled, ``unit:NAME.rigid_mass``, ``.cg_x``, ...); a point mass
+    (zero inertia) or a semidefinite one has the rigid mass matrix only.
+
+    Raises
+    ------
+    InputError
+        A mass <= 0, an inertia that is no body's (``check_inertia``).
+    """
+    from ..equipment.effective_mass import EffectiveMassUnit, effective_mass_unit
+    from ..equipment.rigid import RigidBody, check_inertia, dof_indices, rigid_mass_matrix
+
+    if not np.isfinite(mass_kg) or mass_kg <= 0:
+        raise InputError(f"unit {name!r}: CONM2 mass {mass_kg!r} kg; expected a mass > 0 kg")
+    inertia = check_inertia(f"unit {name!r} inertia (CONM2)", inertia_kg_m2, allow_semidefinite=True)
+    ref = np.asarray(reference_m, dtype=float)
+    if np.linalg.eigvalsh(inertia)[0] > 1e-9 * max(float(np.max(np.abs(inertia))), 1e-300):
+        body = RigidBody(mass_kg, np.asarray(cg_m, dtype=float), inertia)
+        return effective_mass_unit(name, np.zeros(0), np.zeros((0, 6)), damping_ratio=np.zeros(0), rigid_body=body,
+                                   reference_m=ref, dofs=tuple(dofs), point=point)
+    m6 = rigid_mass_matrix(mass_kg, np.asarray(cg_m, dtype=float), inertia, ref)
+    sel = dof_indices(tuple(dofs), f"unit {name!r}.dofs")
+    m6.setflags(write=False)
+    return EffectiveMassUnit(name=name, interface_dofs=tuple(f"{point}.{RIGID_DOFS[i]}" for i in sel),
+                             natural_frequency_hz=np.zeros(0), damping_ratio=np.zeros(0),
+                             participation=np.zeros((0, len(sel))), residual_mass=m6[np.ix_(sel, sel)],
+                             total_mass_kg=float(mass_kg), rigid_body=None, rigid_mass_full=m6, reference_m=ref,
+                             dof_selection=tuple(sel))
 
 
 # --------------------------------------------------------------------------- effective-mass table
@@ -281,6 +362,9 @@ def read_effective_mass_unit(t, name: str | None, plate: bool):
             _point3(t, "position_m")
         default_ref = [0.0, 0.0, 0.0] if position is None else [position[0], position[1], 0.0]
         reference = _point3(t, "reference_m", default_ref) if t.has("reference_m") else default_ref
+    # a unit anchored on a CONM2 (conm2 = <eid>) without reference_m: the CONM2's grid, known once
+    # the deck is converted (set_anchor_position); its checks that depend on it wait until then
+    deferred = t.has("conm2") and not has_feet and not t.has("reference_m")
     if name is None or any(v is None for v in (dofs, modes, zeta, rigid, feet, reference)) or (
             plate and not has_feet and position is None):
         return None
@@ -294,6 +378,7 @@ def read_effective_mass_unit(t, name: str | None, plate: bool):
         points = [(f"{pt}.z", list(position))] if plate else []
     rigid_kw = {"rigid_mass_matrix": rigid} if isinstance(rigid, np.ndarray) else {"rigid_body": rigid}
     path = t.path
+    ref_box = [reference]
 
     def make(carrier):
         from .config_reader import suggest
@@ -302,17 +387,33 @@ def read_effective_mass_unit(t, name: str | None, plate: bool):
         if missing:
             raise InputError(f"interface DOF(s) {missing} of unit {name!r} are not carrier DOFs"
                              f"{suggest(missing[0], carrier.dof_labels)}; carrier DOFs are {list(carrier.dof_labels)}")
-        return effective_mass_unit(name, f, ln, damping_ratio=zeta, reference_m=reference, dofs=dofs,
+        return effective_mass_unit(name, f, ln, damping_ratio=zeta, reference_m=ref_box[0], dofs=dofs,
                                    feet=feet or None, point=None if feet else (point or name), mode_labels=labels,
                                    **rigid_kw)
 
-    # the checks that need no carrier (residual, inertia, feet) run now: one problem per table
-    try:
-        make_unit = effective_mass_unit(name, f, ln, damping_ratio=zeta, reference_m=reference, dofs=dofs,
-                                        feet=feet or None, point=None if feet else (point or name),
-                                        mode_labels=labels, **rigid_kw)
-    except InputError as exc:
-        t.add(None, str(exc))
-        return None
-    assert make_unit.interface_dofs == tuple(iface)
-    return UnitBuilder(name, path, len(f), iface, points, make)
+    # the checks that need no carrier (residual, inertia, feet) run now: one problem per table (for an
+    # anchored unit without reference_m, now only when they do not depend on the reference point)
+    if not deferred or set(dofs) <= {"x", "y", "z"}:
+        try:
+            make_unit = effective_mass_unit(name, f, ln, damping_ratio=zeta, reference_m=reference, dofs=dofs,
+                                            feet=feet or None, point=None if feet else (point or name),
+                                            mode_labels=labels, **rigid_kw)
+        except InputError as exc:
+            t.add(None, str(exc))
+            return None
+        assert make_unit.interface_dofs == tuple(iface)
+    builder = UnitBuilder(name, path, len(f), iface, points, make)
+    if t.has("conm2") and not has_feet:
+        def anchor_reference(pos):
+            if deferred:
+                ref_box[0] = [float(v) for v in pos]
+                return None
+            dist = float(np.linalg.norm(np.asarray(reference, dtype=float) - pos))
+            if dist > ANCHOR_TOLERANCE_M:
+                return (f"{reference} m is {dist:.4g} m from the grid of its CONM2 at {np.round(pos, 9).tolist()} m "
+                        f"(the unit's interface point); expected that point within {ANCHOR_TOLERANCE_M:g} m, or "
+                        "leave reference_m out (the grid is taken)")
+            return None
+
+        builder.anchor_reference = anchor_reference
+    return builder
