@@ -838,27 +838,36 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
 
 # --------------------------------------------------------------------------- adaptive grid
 def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: float, *,
-                            tolerance: float | None = None, band_fraction: int = 3, **options):
+                            tolerance: float | None = None, band_fraction: int = 3, samples: CoupledSystem | None = None,
+                            **options):
     """Analysis grid placed where the coupled response of ``system`` needs points (issue 15 item 3).
 
     :func:`~impmob_uq.physics.grid.adaptive_grid` on the PSDs of every output channel of
-    ``solve(system, ...)`` (a batched system: of every sample, so that the samples' shifted
-    peaks are resolved too): the fewest log points, through the edges of the
-    ``1/band_fraction``-octave bands (third octaves contain the octave edges), on which every
-    channel's rms is within ``tolerance`` (relative; default 1e-3) of its value on a fine
-    reference grid and every band mean square within ``band_tolerance``. ``options`` go to
-    ``adaptive_grid`` (``reference_points``, ``max_points``, ``band_floor``, ``band_tolerance``).
+    ``solve(system, ...)`` and, when given, of every sample of the batched system ``samples``
+    (a pilot, e.g. ``impmob_uq.uq.apply.apply_samples(system, bindings, rows)[0]``, so that the
+    peaks the samples shift or sharpen are covered too): the fewest points (placed by the peaks
+    of the reference response, or log; the edges of the ``1/band_fraction``-octave bands on the
+    grid) on which every channel's rms of the nominal and of every sample is within
+    ``tolerance`` (relative; default 1e-3) of its value on a fine reference grid. The band mean
+    squares' error is estimated (bound only with ``band_tolerance``). ``options`` go to
+    ``adaptive_grid`` (``reference_points``, ``max_points``, ``band_floor``, ``band_tolerance``,
+    ``placement``, ``base_step``, ``smooth_width``).
 
     Returns :class:`~impmob_uq.physics.grid.AdaptiveGrid` (``f_hz``, ``rms_error``,
-    ``band_error``, ``converged``).
+    ``band_error``, ``converged``; per pilot row, the nominal first: ``row_rms_errors``,
+    ``row_band_errors``).
     """
     from .physics.grid import DEFAULT_TOLERANCE, adaptive_grid
     from .physics.spectral import octave_bands
 
     tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
-    bands = octave_bands(f_min_hz, f_max_hz, band_fraction)
+    bands = None if band_fraction is None else octave_bands(f_min_hz, f_max_hz, band_fraction)
 
     def psd_of(f):
-        return solve(system, f, include_free=True, include_modal=True, check_truncation=False).psd
+        p = solve(system, f, include_free=True, include_modal=True, check_truncation=False).psd[None]
+        if samples is None:
+            return p
+        ps = solve(samples, f, include_free=True, include_modal=True, check_truncation=False).psd
+        return np.concatenate([p, ps.reshape((-1,) + p.shape[1:])])
 
     return adaptive_grid(psd_of, f_min_hz, f_max_hz, tolerance=tol, band_edges_hz=bands, **options)
