@@ -837,6 +837,9 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
 
 
 # --------------------------------------------------------------------------- adaptive grid
+_ADAPTIVE_SLICE = 4096  # samples x frequencies per solve of adaptive_frequency_grid
+
+
 def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: float, *,
                             tolerance: float | None = None, band_fraction: int = 3, samples: CoupledSystem | None = None,
                             **options):
@@ -863,11 +866,13 @@ def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: fl
     tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
     bands = None if band_fraction is None else octave_bands(f_min_hz, f_max_hz, band_fraction)
 
+    def one(s, f):  # in slices of the grid: a batched solve's memory grows with samples x frequencies
+        step = max(64, _ADAPTIVE_SLICE // max(1, int(np.prod(s.carrier.natural_frequency_hz.shape[:-1]))))
+        return np.concatenate([solve(s, f[i:i + step], include_free=True, include_modal=True,
+                                     check_truncation=False).psd for i in range(0, f.size, step)], axis=-2)
+
     def psd_of(f):
-        p = solve(system, f, include_free=True, include_modal=True, check_truncation=False).psd[None]
-        if samples is None:
-            return p
-        ps = solve(samples, f, include_free=True, include_modal=True, check_truncation=False).psd
-        return np.concatenate([p, ps.reshape((-1,) + p.shape[1:])])
+        p = one(system, f)[None]
+        return p if samples is None else np.concatenate([p, one(samples, f).reshape((-1,) + p.shape[1:])])
 
     return adaptive_grid(psd_of, f_min_hz, f_max_hz, tolerance=tol, band_edges_hz=bands, **options)
