@@ -151,14 +151,14 @@ def _interface(t: Table, required: bool = True):
     return points, paths
 
 
-def _conm2_names(t: Table, by_eid: dict, anchored: dict) -> dict | None:
-    """``[carrier.conm2_names]`` (eid = name) -> {eid: name}, or None (problems recorded)."""
+def _conm2_names(t: Table, by_eid: dict, anchored: dict) -> tuple[dict, bool]:
+    """``[carrier.conm2_names]`` (eid = name) -> ({eid: name} of the good entries, no problems)."""
     raw = t.raw("conm2_names")
     if raw is None:
-        return {}
+        return {}, True
     if not isinstance(raw, dict):
         t.add("conm2_names", "expected a table of CONM2 eid = unit name, e.g. [carrier.conm2_names] 6001 = 'OBC'")
-        return None
+        return {}, False
     out, ok = {}, True
     for key, name in raw.items():
         where = f"{t.key('conm2_names')}.{key}"
@@ -181,7 +181,7 @@ def _conm2_names(t: Table, by_eid: dict, anchored: dict) -> dict | None:
             ok = False
         else:
             out[eid] = name
-    return out if ok else None
+    return out, ok
 
 
 def _ids(ids) -> str:
@@ -212,10 +212,8 @@ def _conm2_plan(t: Table, conv, dm, deck_name: str, points, paths, anchors, unit
             ok = False
         else:
             anchored[a.eid] = a
-    names = _conm2_names(t, by_eid, anchored)
-    if names is None:
-        ok = False
-        names = {}
+    names, names_ok = _conm2_names(t, by_eid, anchored)
+    ok = ok and names_ok
     on_grid: dict[int, list[int]] = {}
     for eid in sorted(by_eid):
         on_grid.setdefault(int(by_eid[eid][1]), []).append(eid)
@@ -529,7 +527,8 @@ def read_fe_carrier(t, kind: str, freq, anchors=(), unit_names=()):
 def build_study_carrier(study, *, out=None, rebuild: bool = False):
     """``impmob-uq carrier build``: build (or find in the cache) the FE carrier of a study file.
 
-    Reads only ``[frequency]`` (for the default top frequency) and ``[carrier]``.
+    Reads only ``[frequency]`` (for the default top frequency) and ``[carrier]``, and with
+    ``conm2 = "units"`` the ``[[units]]`` (their CONM2 anchors place interface points).
 
     Parameters
     ----------
@@ -553,7 +552,7 @@ def build_study_carrier(study, *, out=None, rebuild: bool = False):
     """
     from ..io.carrier_file import read_carrier, write_carrier
     from .config import StudyError
-    from .config_system import _CARRIER_KEYS, read_frequency
+    from .config_system import _CARRIER_KEYS, _UNIT_KEYS, _read_unit, read_frequency, unit_anchors
 
     path = Path(study)
     if not path.is_file():
@@ -563,17 +562,22 @@ def build_study_carrier(study, *, out=None, rebuild: bool = False):
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise StudyError([f"not valid TOML: {exc}"], path) from None
     problems = Problems()
-    root = Table(problems, "", {k: v for k, v in cfg.items() if k in ("frequency", "carrier")},
-                 ("frequency", "carrier"), base_dir=path.resolve().parent)
+    root = Table(problems, "", {k: v for k, v in cfg.items() if k in ("frequency", "carrier", "units")},
+                 ("frequency", "carrier", "units"), base_dir=path.resolve().parent)
     freq = read_frequency(root) if root.has("frequency") else None
     ct = root.table("carrier", _CARRIER_KEYS)
     kind = None if ct is None else ct.raw("kind")
     if ct is not None and kind not in ("calculix", "nastran_bdf"):
         ct.add("kind", f"{kind!r}: 'carrier build' needs a carrier built by CalculiX; expected 'calculix' or "
                "'nastran_bdf'")
+    anchors, names = [], []
+    if ct is not None and ct.raw("conm2") == "units":  # the units' CONM2 anchors are interface points
+        seen: set[str] = set()
+        specs = [s for ut in root.tables("units", _UNIT_KEYS) if (s := _read_unit(ut, False, seen)) is not None]
+        anchors, names = unit_anchors(specs), [s.name for s in specs]
     carrier, meta = None, {}
     if not problems:
-        carrier, meta = _calculix(ct, freq, rebuild=rebuild, kind=kind)
+        carrier, meta = _calculix(ct, freq, rebuild=rebuild, kind=kind, anchors=anchors, unit_names=names)
     if problems or carrier is None:
         raise StudyError(problems.items if problems else ["carrier: could not be built"], path)
     info = dict(meta["_build"])
