@@ -431,3 +431,46 @@ def test_bus_with_anchors_is_the_shipped_bus():
         b = solve(anchored.for_load_case(case).system, f)
         assert list(a.channels.names) == list(b.channels.names)
         np.testing.assert_allclose(b.psd, a.psd, rtol=1e-12, atol=0)
+
+
+# --------------------------------------------------------------------------- levels and report
+@needs_ccx
+@pytest.mark.slow
+def test_rigid_units_have_levels_and_the_report_shows_them(plate_dir, tmp_path):
+    """A small run (8 LHS samples) of the plate with one anchored modal unit (PM on CONM2 1001)
+    and two rigid units: every unit has levels (acceleration specs); force limits are derived for
+    the modal unit and skipped for the rigid ones with the reason; the report lists them all."""
+    import pandas as pd
+
+    from impmob_uq.io.results import write_results
+    from impmob_uq.study.run import run_study
+
+    pm = """
+[[units]]
+name = "PM"
+dof = "PM.z"
+modes = [[180.0, 0.3]]
+total_mass_kg = 0.5
+damping = 0.03
+conm2 = 1001
+[outputs]
+channels = ["accel", "force"]
+[levels]
+force_limits = true
+"""
+    deck = _plate(plate_dir / "levels")
+    s = load_study(_study(deck, units=pm))
+    assert [u.name for u in s.system.units] == ["PM", "CONM2_1002", "CONM2_1003"]
+    res = run_study(s, n_jobs=1, quiet=True)
+    folder = write_results(res, tmp_path / "out", quiet=True)
+    summary = pd.read_csv(folder / "summary.csv").set_index("unit")
+    assert list(summary.index) == ["PM", "CONM2_1002", "CONM2_1003"]
+    assert np.all(summary["qualification_grms"] > 0)
+    fl = pd.read_csv(folder / "levels" / "force_limits.csv").set_index("unit")
+    assert np.isfinite(fl.loc["PM", "force_limit_rms_n"])
+    for u in ("CONM2_1002", "CONM2_1003"):
+        assert fl.loc[u, "error"] == ("force limits not derived: the two-DOF method needs a unit with modes on one "
+                                      "interface point (this unit is without modes: measured or rigid)")
+    report = (folder / "report.md").read_text()
+    for u in ("PM", "CONM2_1002", "CONM2_1003"):
+        assert f"### {u}" in report

@@ -201,7 +201,7 @@ def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -
         if s.force_limits and lv.force is not None and (u.attachment is not None or not u.n_modes):
             forces.append({"unit": u.name, "error": "force limits not derived: the two-DOF method needs a unit "
                            "with modes on one interface point (this unit is " + (
-                               "on several feet)" if u.attachment is not None else "measured, without modes)")})
+                               "on several feet)" if u.attachment is not None else "without modes: measured or rigid)")})
         elif s.force_limits and lv.force is not None:
             try:
                 fl = derive_force_limits(f, lv, u, basis="qualification",
