@@ -21,10 +21,18 @@ GRID (CP, CD, PS)   ``*NODE`` at the basic-frame position; PS -> ``*BOUNDARY``. 
                     Springs and bushes on a node with a non-basic CD are refused. Results
                     (``*NODE PRINT``) stay in the basic frame for every other node.
 CQUAD4 / CTRIA3     S4 / S3 (never S4R: it hourglasses). Element thicknesses T1..Ti equal.
-PSHELL              ``*SHELL SECTION`` (thickness, ZOFFS as OFFSET); NSM added to the section's
-                    density. With 12I/T^3 != 1 (a sandwich) or a MID2 of another modulus: the
-                    homogeneous shell with the same membrane and bending stiffness and mass
-                    (t = T sqrt(b), E = E1 / sqrt(b), b = 12I/T^3 E2 / E1).
+PSHELL              ``*SHELL SECTION`` (thickness); NSM added to the section's density. With
+                    12I/T^3 != 1 (a sandwich) or a MID2 of another modulus: the homogeneous
+                    shell with the same membrane and bending stiffness and mass (t = T sqrt(b),
+                    E = E1 / sqrt(b), b = 12I/T^3 E2 / E1). MID1 = MID2 a MAT8, or a CQUAD4/
+                    CTRIA3 ZOFFS: as a one-ply PCOMP (a sandwich PSHELL with ZOFFS is refused).
+PCOMP, MAT8         one S4/S3 per ply on the same GRIDs (``*SHELL SECTION`` with the ply's
+                    OFFSET and an ``*ORIENTATION`` of its fibre axes; equal neighbours merged):
+                    plies, Z0, NSM, LAM blank/SYM (MEM, BEND, SMEAR, SMCORE refused), THETA or
+                    MCID of the element. MAT8 -> engineering constants with E3 = E2,
+                    nu13 = nu23 = 0, G13 = G1Z, G23 = G2Z (blank: G12). CalculiX's
+                    ``COMPOSITE`` is not used (S8R only, and it fails beside MASS, SPRING and
+                    T3D2 elements). Measured limits in :mod:`impmob_uq.fe.nastran_laminate`.
 CBAR / CBEAM        B32R (a mid-node is added) with ``*BEAM SECTION``; PBARL/PBEAML BAR ->
 PBAR(L) PBEAM(L)    RECT, ROD -> CIRC (diameters), TUBE -> PIPE, BOX -> BOX (checked against pyNastran's
                     I1, I2); PBAR/PBEAM -> the RECT with the same I1, I2 and the density
@@ -47,7 +55,8 @@ RBE3                ``*EQUATION``: the reference translations (REFC 1, 2, 3) are
                     node of an element (CalculiX's matrix pattern; an interface point).
 SPC / SPC1 / SPCADD ``*BOUNDARY`` for the set the case control selects (enforced values
                     are modal-analysis zeros).
-MAT1                ``*ELASTIC`` (E, nu; G from them), ``*DENSITY``.
+MAT1                ``*ELASTIC`` (E, nu; G from them), ``*DENSITY``; as a ply: engineering
+                    constants E, E, E, nu, 0, 0, G, G, G.
 ==================  =====================================================================
 
 Cards that do not define the structure (loads, enforced motion, tables, output and solution
@@ -150,7 +159,7 @@ class BdfCardError(InputError):
 SKIPPED_CARDS = frozenset(["ENDDATA", "PARAM", "EIGRL", "EIGR", "EIGB", "EIGC", "EIGRL", "EIGP", "FREQ", "FREQ1", "FREQ2", "FREQ3", "FREQ4", "FREQ5", "TABLED1", "TABLED2", "TABLED3", "TABLED4", "TABLEM1", "TABLEM2", "TABLEM3", "TABLEM4", "TABDMP1", "TABRND1", "TABRNDG", "RANDPS", "RANDT1", "RLOAD1", "RLOAD2", "TLOAD1", "TLOAD2", "DAREA", "DLOAD", "LOAD", "FORCE", "FORCE1", "FORCE2", "MOMENT", "MOMENT1", "MOMENT2", "PLOAD", "PLOAD1", "PLOAD2", "PLOAD4", "GRAV", "ACCEL", "ACCEL1", "SPCD", "DPHASE", "DELAY", "TEMP", "TEMPD", "TEMPP1", "MAT4", "MAT5", "NLPARM", "NLPCI", "TSTEP", "TSTEPNL", "PLOTEL", "SUPORT", "SUPORT1", "DTI", "DOPTPRM", "DESVAR", "DRESP1", "DRESP2", "DCONSTR", "DVPREL1", "DVPREL2", "DEQATN", "MONPNT1", "MONPNT2", "MONPNT3", "USET", "USET1", "SET1", "SET3", "SEQGP", "EPOINT"])
 
 #: cards the converter translates
-SUPPORTED_CARDS = frozenset(["GRID", "CQUAD4", "CTRIA3", "PSHELL", "CBAR", "CBEAM", "PBAR", "PBARL", "PBEAM", "PBEAML", "CROD", "CONROD", "PROD", "CELAS1", "CELAS2", "PELAS", "CBUSH", "PBUSH", "CONM2", "RBE2", "RBE3", "SPC", "SPC1", "SPCADD", "MAT1", "CORD1R", "CORD1C", "CORD1S", "CORD2R", "CORD2C", "CORD2S"])
+SUPPORTED_CARDS = frozenset(["GRID", "CQUAD4", "CTRIA3", "PSHELL", "PCOMP", "MAT8", "CBAR", "CBEAM", "PBAR", "PBARL", "PBEAM", "PBEAML", "CROD", "CONROD", "PROD", "CELAS1", "CELAS2", "PELAS", "CBUSH", "PBUSH", "CONM2", "RBE2", "RBE3", "SPC", "SPC1", "SPCADD", "MAT1", "CORD1R", "CORD1C", "CORD1S", "CORD2R", "CORD2C", "CORD2S"])
 
 
 @dataclass
@@ -324,6 +333,8 @@ class _Converter:
         self.rbe2_ref_rot: dict[int, int] = {}
         self._elsets: set[str] = set()
         self.pattern_nodes: set[int] = set()
+        self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
+        self.orientations: dict[tuple, str] = {}  # (a, b) -> name
         self.struct_eids: list[int] = []  # shells, bars, rods: the ESTRUCT element set
         self.written_eids: set[int] = set(model.elements) - {e for e, el in model.elements.items()
                                                              if el.type in ("CELAS1", "CELAS2", "CBUSH")}
@@ -415,18 +426,22 @@ class _Converter:
 
     def shells(self) -> None:
         groups: dict[tuple, list] = defaultdict(list)
+        laminates: list = []
         for eid in sorted(self.m.elements):
             el = self.m.elements[eid]
             if el.type not in ("CQUAD4", "CTRIA3"):
                 continue
             prop = self.m.properties.get(el.pid)
-            if prop is None or prop.type != "PSHELL":
+            if prop is None or prop.type not in ("PSHELL", "PCOMP"):
                 raise BdfCardError(f"{el.type} {eid}: property {el.pid} is {getattr(prop, 'type', 'missing')}; "
-                                   "expected a PSHELL")
+                                   "expected a PSHELL or PCOMP")
             nn = 4 if el.type == "CQUAD4" else 3
             ts = [getattr(el, f"T{i + 1}") for i in range(nn)]
-            t = prop.t
+            t = prop.t if prop.type == "PSHELL" else None
             given = [x for x in ts if x is not None and x != -1.0]
+            if given and prop.type == "PCOMP":
+                raise BdfCardError(f"{el.type} {eid}: corner thicknesses {ts} on PCOMP {el.pid}; expected blank (the "
+                                   "plies give the thickness)")
             if given:
                 if getattr(el, "tflag", 0):
                     raise BdfCardError(f"{el.type} {eid}: TFLAG = 1 (relative thicknesses) is not converted")
@@ -435,7 +450,12 @@ class _Converter:
                                        "per element")
                 t = given[0]
             zoff = float(el.zoffset or 0.0)  # the material angle THETA/MCID is irrelevant for an isotropic MAT1
+            if self._is_laminate(prop, zoff):
+                laminates.append((el, t, zoff))
+                continue
             groups[(el.pid, el.type, round(float(t), 14), round(zoff, 14))].append(el)
+        if laminates:
+            self.laminates(laminates)
         for (pid, etype, t, zoff), els in groups.items():
             prop = self.m.properties[pid]
             if prop.mid1 is None:
@@ -478,11 +498,105 @@ class _Converter:
                 self.structural_mass += area * rho * t_m
             self.elem_counts[ctype] += len(rows)
             self.blocks.append("\n".join(_lines(f"*ELEMENT, TYPE={ctype}, ELSET={elset}", rows)))
-            off = "" if zoff == 0 else f", OFFSET={_fmt(zoff * self.L / t_m)}"
-            self.blocks.append(f"*SHELL SECTION, ELSET={elset}, MATERIAL={mat}{off}\n{_fmt(t_m)}")
+            self.blocks.append(f"*SHELL SECTION, ELSET={elset}, MATERIAL={mat}\n{_fmt(t_m)}")
         if groups:
             self._note_once("PSHELL: CQUAD4 -> S4, CTRIA3 -> S3 (CalculiX expands them to bricks: transverse shear "
                             "flexibility is included whatever MID3 says)")
+
+    def _is_laminate(self, prop, zoff: float) -> bool:
+        """A PCOMP, a PSHELL of MAT8 or a homogeneous PSHELL with ZOFFS: stacked layers
+        (:mod:`impmob_uq.fe.nastran_laminate`); a sandwich PSHELL with ZOFFS is refused."""
+        if prop.type == "PCOMP":
+            return True
+        mat1 = self.m.materials.get(prop.mid1) if prop.mid1 is not None else None
+        ortho = mat1 is not None and mat1.type == "MAT8"
+        if not ortho and zoff == 0:
+            return False
+        homogeneous = (prop.mid2 == prop.mid1 and prop.mid4 is None
+                       and abs(float(prop.twelveIt3 if prop.twelveIt3 is not None else 1.0) - 1.0) <= 1e-12)
+        if not homogeneous:
+            what = "a MAT8 MID1" if ortho else f"ZOFFS = {zoff:g}"
+            raise BdfCardError(f"PSHELL {prop.pid}: {what} with MID2 = {prop.mid2!r}, 12I/T^3 = {prop.twelveIt3!r}, "
+                               f"MID4 = {prop.mid4!r}; the converter needs MID2 = MID1, 12I/T^3 = 1 and no MID4 there "
+                               "(or a PCOMP)")
+        return True
+
+    def laminates(self, items) -> None:
+        """PCOMP / MAT8 / offset shells: one S4/S3 element per layer on the same GRIDs, each
+        with its material, thickness, OFFSET and ply axes (see :mod:`.nastran_laminate`)."""
+        from . import nastran_laminate as lam
+
+        groups: dict[tuple, list] = defaultdict(list)
+        for el, t, zoff in items:
+            prop = self.m.properties[el.pid]
+            if prop.type == "PCOMP":
+                layers, z0, total = lam.laminate_layers(prop)
+                if float(prop.ge or 0.0):
+                    self._note_once("PCOMP GE (structural damping) is not converted; damping is set by the study")
+            else:
+                total = float(t)
+                if total <= 0:
+                    raise InputError(f"PSHELL {prop.pid}: T = {t!r}; expected > 0")
+                layers = [lam.Layer(int(prop.mid1), 0.5 * total, 0.0)] * 2
+                z0 = -0.5 * total
+            nsm_rho = float(prop.nsm or 0.0) * self.mass_unit / self.L**2 / (total * self.L)
+            nodes = [int(n) for n in el.node_ids]
+            xs = np.array([self.pos(n) for n in nodes])
+            normal, xmat = lam.shell_frame(xs, el.theta_mcid, self.m.coords, el.eid)
+            if len(nodes) == 4:
+                area = 0.5 * np.linalg.norm(np.cross(xs[2] - xs[0], xs[3] - xs[1]))
+            else:
+                area = 0.5 * np.linalg.norm(np.cross(xs[1] - xs[0], xs[2] - xs[0]))
+            ctype = "S4" if len(nodes) == 4 else "S3"
+            z = (z0 + zoff) * self.L  # bottom surface along the normal [m]
+            for k, layer in enumerate(layers):
+                t_m = layer.t * self.L
+                zc = z + 0.5 * t_m
+                z += t_m
+                mat = self.ply_material(layer.mid, nsm_rho)
+                ori = self.orientation(*lam.ply_axes(normal, xmat, layer.theta_deg))
+                eid = el.eid if k == 0 else self.take_eid(None)
+                key = (el.pid, ctype, k, mat, ori, round(t_m, 15), round(-zc / t_m, 12))
+                groups[key].append([eid] + nodes)
+                self.struct_eids.append(eid)
+                self.structural_mass += area * t_m * self.ply_materials[mat].rho
+            self.rot_nodes.update(nodes)
+        for (pid, ctype, k, mat, ori, t_m, offset), rows in groups.items():
+            elset = self._unique_elset(f"P{pid}_L{k + 1}_{ctype}")
+            self.elem_counts[ctype] += len(rows)
+            self.blocks.append("\n".join(_lines(f"*ELEMENT, TYPE={ctype}, ELSET={elset}", rows)))
+            self.blocks.append(f"*SHELL SECTION, ELSET={elset}, MATERIAL={mat}, ORIENTATION={ori}, "
+                               f"OFFSET={_fmt(offset)}\n{_fmt(t_m)}")
+        self._note_once("PCOMP / MAT8 / ZOFFS shells: one S4/S3 per ply (same GRIDs, OFFSET, ply axes in an "
+                        "*ORIENTATION), consecutive equal plies merged; ply materials with nu13 = nu23 = 0 and "
+                        "E3 = E2, MAT8 G1Z/G2Z blank -> G12; a soft sandwich core's shear flexibility comes out a "
+                        "little low on short wavelengths (impmob_uq.fe.nastran_laminate)")
+
+    def ply_material(self, mid: int, extra_rho: float) -> str:
+        """Name of the CalculiX ply material of MAT1/MAT8 ``mid`` with ``extra_rho`` [kg/m^3] added."""
+        from . import nastran_laminate as lam
+
+        mat = self.m.materials.get(mid)
+        if mat is None:
+            raise InputError(f"material {mid}: referenced but not defined")
+        base = lam.ply_material(mat, self.us.stress_pa, self.mass_unit / self.L**3)
+        ply = base.with_density(base.rho + extra_rho)
+        for name, known in self.ply_materials.items():
+            if known == ply:
+                return name
+        same = sum(1 for n in self.ply_materials if n.split("_")[0] == f"PLY{mid}")
+        name = f"PLY{mid}" if same == 0 else f"PLY{mid}_{same + 1}"
+        self.ply_materials[name] = ply
+        if getattr(mat, "ge", 0.0):
+            self._note_once(f"{mat.type} GE (structural damping) is not converted; damping is set by the study")
+        return name
+
+    def orientation(self, a: np.ndarray, b: np.ndarray) -> str:
+        """Name of the ``*ORIENTATION`` (rectangular) with axis 1 along ``a`` and ``b`` in its 1-2 plane."""
+        key = tuple(np.round(np.hstack([a, b]), 9) + 0.0)
+        if key not in self.orientations:
+            self.orientations[key] = f"ORPLY{len(self.orientations) + 1}"
+        return self.orientations[key]
 
     def _unique_elset(self, name: str) -> str:
         base, k = name, 1
@@ -962,6 +1076,10 @@ class _Converter:
             out.append(f"*NSET, NSET=CONM2_{eid}\n{grid}")
         for name, (key, e, nu, rho) in self.materials.items():
             out.append(f"*MATERIAL, NAME={name}\n*ELASTIC\n{_fmt(e)}, {_fmt(nu)}\n*DENSITY\n{_fmt(rho)}")
+        for name, ply in self.ply_materials.items():
+            out.append(f"*MATERIAL, NAME={name}\n{ply.elastic_lines(_fmt)}\n*DENSITY\n{_fmt(ply.rho)}")
+        for key, name in self.orientations.items():
+            out.append(f"*ORIENTATION, NAME={name}, SYSTEM=RECTANGULAR\n" + ", ".join(_fmt(v) for v in key))
         out += body_blocks
         if self.struct_eids:
             ids = sorted(self.struct_eids)
