@@ -38,6 +38,8 @@ import numpy as np
 WEAK_PIVOT_RATIO = 1e-6
 #: ``stop_after`` value of the symmetric kernel that runs every stage
 STAGE_ALL = 99
+#: frequencies per block of the symmetric kernel (the innermost, vectorized loop length)
+FREQ_BLOCK = 128
 
 
 class CarrierArrays(NamedTuple):
@@ -358,7 +360,13 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         pso = PsdOutputs(True, np.ascontiguousarray(psd_request.input_psd, float),
                          np.ascontiguousarray(psd_request.cols, np.int64),
                          np.ascontiguousarray(psd_request.cols_modal, np.int64), col_scale,
-                         np.zeros((S, nf, col_scale.shape[0])))
+                         np.empty((S, nf, col_scale.shape[0])))
+        # the kernel writes the requested columns only; the others are zero
+        written = np.zeros(col_scale.shape[0], bool)
+        written[pso.cols[pso.cols >= 0]] = True
+        written[pso.cols_modal[pso.cols_modal >= 0]] = True
+        if not written.all():
+            pso.psd[:, :, ~written] = 0.0
     else:
         pso = PsdOutputs(False, np.zeros((1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
                          np.zeros((1, 1, 1)))
@@ -422,19 +430,26 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     return (*out, None)
 
 
-@numba.njit(cache=True, fastmath=False, boundscheck=False)
+@numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
 def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # pragma: no cover - compiled
     """Frequency-vectorized variant for the symmetric case (every DOF carries one 1-DOF unit).
 
     Solves (M~^-1 + A_c) H_F = A0 by unpivoted symmetric elimination with the frequency as the
-    innermost (SIMD) loop, in blocks of frequencies. A frequency whose pivots are weak (smallest
-    |pivot| / largest |row entry| < ``weak_ratio``) is flagged in ``weak[s, f]``; the caller
-    redoes it with the pivoted kernel. With ``psd_req.enabled`` the auto-PSDs of uncorrelated
-    sources are written into ``psd_req.psd`` instead of the transfer functions into ``out``.
+    innermost (SIMD) loop, in blocks of ``FREQ_BLOCK`` frequencies. Every per-frequency quantity
+    is a pair of float64 rows (real, imaginary) over the block, and the innermost loops run over
+    the block with few memory streams each (real and imaginary updates in separate loops), so
+    that LLVM vectorizes them within its limit of run-time alias checks (``error_model="numpy"``:
+    no Python zero-division branch in the divisions). A frequency whose pivots are weak
+    (|pivot| <= ``weak_ratio`` x largest |entry| of its row, or zero; |z| = |Re| + |Im|) is
+    flagged in ``weak[s, f]``; the caller redoes it with the pivoted kernel. With
+    ``psd_req.enabled`` the auto-PSDs of uncorrelated sources are written into ``psd_req.psd``
+    (only the requested columns) instead of the transfer functions into ``out``:
+    |H_U|^2 = |H_F|^2 / |M~|^2 and the unit modes' |T_n H_U|^2 = |T_n|^2 |H_U|^2.
 
-    ``stop_after`` (1-6) ends each sample's work after that stage (1 receptances, 2 modal sums,
-    3 accelerance and free acceleration, 4 unit apparent masses, 5 elimination, 6 back
-    substitution; 7 = the outputs), for the benchmark's stage split; ``STAGE_ALL`` runs everything.
+    ``stop_after`` (0-6) ends each sample's work after that stage (0 nothing, 1 receptances,
+    2 modal sums, 3 accelerance and free acceleration, 4 unit apparent masses, 5 elimination,
+    6 back substitution; 7 = the outputs), for the benchmark's stage split; ``STAGE_ALL`` runs
+    everything.
     """
     omega, wn2, dc1, dc0, pq, gres, grf_re, grf_im, rr = car
     _bdof, _bptr, mptr, dof_block, uwn2, uc1, ul, _ulhat, umb = units
@@ -446,6 +461,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     p = rr.shape[0]
     n_src = rr.shape[1]
     n_tri = p * (p + 1) // 2
+    m_u = uwn2.shape[1]
     tri = np.empty((p, p), dtype=np.int64)
     k = 0
     for i in range(p):
@@ -453,41 +469,52 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             tri[i, l] = k
             tri[l, i] = k
             k += 1
-    nb = 128
+    want_modal = True  # keep T_n of every unit mode (modal outputs)
+    if psd_mode:
+        want_modal = False
+        for mm in range(cols_modal.shape[0]):
+            if cols_modal[mm] >= 0:
+                want_modal = True
+    nb = FREQ_BLOCK
+    w2all = np.empty(n_f)
+    for fi in range(n_f):
+        w2all[fi] = omega[fi] * omega[fi]
     hh = np.empty((n_m, 2 * n_f))
     kr = np.empty((n_tri, nb))
     ki = np.empty((n_tri, nb))
-    xr = np.empty((p, n_src, nb))
-    xi = np.empty((p, n_src, nb))
-    a0r = np.empty((p, n_src, nb))
-    a0i = np.empty((p, n_src, nb))
+    xr = np.empty((p * n_src, nb))
+    xi = np.empty((p * n_src, nb))
     mr = np.empty((p, nb))
     mi = np.empty((p, nb))
-    tr = np.empty((uwn2.shape[1], nb))
-    ti = np.empty((uwn2.shape[1], nb))
-    pr = np.empty(nb)
-    pi_ = np.empty(nb)
+    minv = np.empty((p, nb))
+    pr = np.empty((p, nb))
+    pim = np.empty((p, nb))
+    tr = np.empty((m_u if want_modal else 1, nb))
+    ti = np.empty((m_u if want_modal else 1, nb))
     rowmax = np.empty(nb)
+    wk = np.empty(nb)
     fcr = np.empty(nb)
     fci = np.empty(nb)
-    accr = np.empty(nb)
-    acci = np.empty(nb)
-    pa = np.empty(nb)
-    pf = np.empty(nb)
-    p0 = np.empty(nb)
-    pmod = np.empty((uwn2.shape[1], nb))
+    acc = np.empty(nb)
+    acc2 = np.empty(nb)
     for s in range(n_s):
+        if stop_after == 0:
+            continue
         sp = s if pq.shape[0] > 1 else 0
         sg = s if gres.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
         for n in range(n_m):  # Eq. (13) receptances, layout (mode, [Re | Im] x frequency)
+            a = wn2[s, n]
+            b1 = dc1[s, n]
+            b0 = dc0[s, n]
+            hr = hh[n, :n_f]
+            hi = hh[n, n_f:]
             for fi in range(n_f):
-                w = omega[fi]
-                dr = wn2[s, n] - w * w
-                di = dc1[s, n] * w + dc0[s, n]
+                dr = a - w2all[fi]
+                di = b1 * omega[fi] + b0
                 inv = 1.0 / (dr * dr + di * di)
-                hh[n, fi] = dr * inv
-                hh[n, n_f + fi] = -di * inv
+                hr[fi] = dr * inv
+                hi[fi] = -di * inv
         if stop_after == 1:
             continue
         mod = np.dot(pq[sp], hh)  # (n_tri + p n_src, 2 n_f)
@@ -495,120 +522,166 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             continue
         for f0 in range(0, n_f, nb):
             m = min(nb, n_f - f0)
-            # carrier accelerance (upper triangle) and free acceleration
-            for i in range(p):
-                for l in range(i, p):
-                    t = tri[i, l]
-                    g = gres[sg, i * p + l]
+            w2 = w2all[f0:f0 + m]
+            om = omega[f0:f0 + m]
+            # carrier accelerance (upper triangle) and free acceleration (the right-hand side)
+            for t_i in range(p):
+                for t_l in range(t_i, p):
+                    t = tri[t_i, t_l]
+                    g = gres[sg, t_i * p + t_l]
+                    src_r = mod[t, f0:f0 + m]
+                    src_i = mod[t, n_f + f0:n_f + f0 + m]
+                    dst_r = kr[t]
+                    dst_i = ki[t]
                     if damped:
+                        g_r = grf_re[sr, f0:f0 + m]
+                        g_i = grf_im[sr, f0:f0 + m]
                         for q in range(m):
-                            w2 = omega[f0 + q] * omega[f0 + q]
-                            kr[t, q] = -w2 * (mod[t, f0 + q] + g * grf_re[sr, f0 + q])
-                            ki[t, q] = -w2 * (mod[t, n_f + f0 + q] + g * grf_im[sr, f0 + q])
+                            dst_r[q] = -w2[q] * (src_r[q] + g * g_r[q])
+                        for q in range(m):
+                            dst_i[q] = -w2[q] * (src_i[q] + g * g_i[q])
                     else:
                         for q in range(m):
-                            w2 = omega[f0 + q] * omega[f0 + q]
-                            kr[t, q] = -w2 * (mod[t, f0 + q] + g)
-                            ki[t, q] = -w2 * mod[t, n_f + f0 + q]
-                for j in range(n_src):
-                    c = n_tri + i * n_src + j
-                    for q in range(m):
-                        w2 = omega[f0 + q] * omega[f0 + q]
-                        a0r[i, j, q] = rr[i, j] + w2 * mod[c, f0 + q]
-                        a0i[i, j, q] = w2 * mod[c, n_f + f0 + q]
-                        xr[i, j, q] = a0r[i, j, q]
-                        xi[i, j, q] = a0i[i, j, q]
+                            dst_r[q] = -w2[q] * (src_r[q] + g)
+                        for q in range(m):
+                            dst_i[q] = -w2[q] * src_i[q]
+            for r in range(p * n_src):
+                r0 = rr[r // n_src, r % n_src]
+                src_r = mod[n_tri + r, f0:f0 + m]
+                src_i = mod[n_tri + r, n_f + f0:n_f + f0 + m]
+                dst_r = xr[r]
+                dst_i = xi[r]
+                for q in range(m):
+                    dst_r[q] = r0 + w2[q] * src_r[q]
+                for q in range(m):
+                    dst_i[q] = w2[q] * src_i[q]
             if stop_after == 3:
                 continue
             # unit apparent masses M~_i (Eq. 16) and K_ii += 1 / M~_i
             for i in range(p):
                 b = dof_block[i]
+                m_r = mr[i]
+                m_i = mi[i]
+                mb = umb[s, b, 0, 0]
                 for q in range(m):
-                    mr[i, q] = umb[s, b, 0, 0]
-                    mi[i, q] = 0.0
+                    m_r[q] = mb
+                    m_i[q] = 0.0
                 for mm in range(mptr[b], mptr[b + 1]):
+                    a = uwn2[s, mm]
+                    c1 = uc1[s, mm]
                     l2 = ul[s, mm, 0] * ul[s, mm, 0]
-                    for q in range(m):
-                        w = omega[f0 + q]
-                        dr = uwn2[s, mm] - w * w
-                        di = uc1[s, mm] * w
-                        inv = 1.0 / (dr * dr + di * di)
-                        a = (uwn2[s, mm] * dr + di * di) * inv
-                        bb = (di * dr - uwn2[s, mm] * di) * inv
-                        tr[mm, q] = a
-                        ti[mm, q] = bb
-                        mr[i, q] += l2 * a
-                        mi[i, q] += l2 * bb
+                    if want_modal:
+                        t_r = tr[mm]
+                        t_i = ti[mm]
+                        for q in range(m):
+                            dr = a - w2[q]
+                            di = c1 * om[q]
+                            inv = 1.0 / (dr * dr + di * di)
+                            ta = (a * dr + di * di) * inv
+                            tb = (di * dr - a * di) * inv
+                            t_r[q] = ta
+                            t_i[q] = tb
+                            m_r[q] += l2 * ta
+                            m_i[q] += l2 * tb
+                    else:
+                        for q in range(m):
+                            dr = a - w2[q]
+                            di = c1 * om[q]
+                            inv = 1.0 / (dr * dr + di * di)
+                            m_r[q] += l2 * ((a * dr + di * di) * inv)
+                            m_i[q] += l2 * ((di * dr - a * di) * inv)
                 t = tri[i, i]
+                mv = minv[i]
+                d_r = kr[t]
+                d_i = ki[t]
                 for q in range(m):
-                    inv = 1.0 / (mr[i, q] * mr[i, q] + mi[i, q] * mi[i, q])
-                    kr[t, q] += mr[i, q] * inv
-                    ki[t, q] -= mi[i, q] * inv
+                    inv = 1.0 / (m_r[q] * m_r[q] + m_i[q] * m_i[q])
+                    mv[q] = inv
+                    d_r[q] += m_r[q] * inv
+                    d_i[q] -= m_i[q] * inv
             if stop_after == 4:
                 continue
             # unpivoted symmetric elimination, frequency innermost
             for q in range(m):
-                weak[s, f0 + q] = 0
+                wk[q] = 0.0
             for c in range(p):
-                tc = tri[c, c]
                 for q in range(m):
                     rowmax[q] = 0.0
                 for l in range(c + 1, p):
                     t = tri[c, l]
+                    a_r = kr[t]
+                    a_i = ki[t]
                     for q in range(m):
-                        v = abs(kr[t, q]) + abs(ki[t, q])
-                        if v > rowmax[q]:
-                            rowmax[q] = v
+                        v = abs(a_r[q]) + abs(a_i[q])
+                        rowmax[q] = max(rowmax[q], v)
+                tc = tri[c, c]
+                a_r = kr[tc]
+                a_i = ki[tc]
+                p_r = pr[c]
+                p_i = pim[c]
                 for q in range(m):
-                    a = kr[tc, q]
-                    bb = ki[tc, q]
+                    a = a_r[q]
+                    bb = a_i[q]
                     v = abs(a) + abs(bb)
-                    if not (v > weak_ratio * rowmax[q]) or v == 0.0:
-                        weak[s, f0 + q] = 1
-                        a = 1.0
-                        bb = 0.0
-                    den = a * a + bb * bb
-                    pr[q] = a / den
-                    pi_[q] = -bb / den
+                    ok = (v > weak_ratio * rowmax[q]) & (v != 0.0)
+                    wk[q] += 0.0 if ok else 1.0
+                    a = a if ok else 1.0
+                    bb = bb if ok else 0.0
+                    inv = 1.0 / (a * a + bb * bb)
+                    p_r[q] = a * inv
+                    p_i[q] = -bb * inv
                 for i in range(c + 1, p):
                     tci = tri[c, i]
+                    a_r = kr[tci]
+                    a_i = ki[tci]
                     for q in range(m):  # fct = K[c, i] / K[c, c] (= K[i, c] / K[c, c] by symmetry)
-                        fcr[q] = kr[tci, q] * pr[q] - ki[tci, q] * pi_[q]
-                        fci[q] = kr[tci, q] * pi_[q] + ki[tci, q] * pr[q]
+                        fcr[q] = a_r[q] * p_r[q] - a_i[q] * p_i[q]
+                    for q in range(m):
+                        fci[q] = a_r[q] * p_i[q] + a_i[q] * p_r[q]
                     for l in range(i, p):  # K[i, l] -= fct K[c, l]
-                        t = tri[i, l]
-                        u = tri[c, l]
+                        u_r = kr[tri[c, l]]
+                        u_i = ki[tri[c, l]]
+                        d_r = kr[tri[i, l]]
+                        d_i = ki[tri[i, l]]
                         for q in range(m):
-                            a = kr[u, q]
-                            bb = ki[u, q]
-                            kr[t, q] -= fcr[q] * a - fci[q] * bb
-                            ki[t, q] -= fcr[q] * bb + fci[q] * a
+                            d_r[q] -= fcr[q] * u_r[q] - fci[q] * u_i[q]
+                        for q in range(m):
+                            d_i[q] -= fcr[q] * u_i[q] + fci[q] * u_r[q]
                     for j in range(n_src):
+                        u_r = xr[c * n_src + j]
+                        u_i = xi[c * n_src + j]
+                        d_r = xr[i * n_src + j]
+                        d_i = xi[i * n_src + j]
                         for q in range(m):
-                            a = xr[c, j, q]
-                            bb = xi[c, j, q]
-                            xr[i, j, q] -= fcr[q] * a - fci[q] * bb
-                            xi[i, j, q] -= fcr[q] * bb + fci[q] * a
+                            d_r[q] -= fcr[q] * u_r[q] - fci[q] * u_i[q]
+                        for q in range(m):
+                            d_i[q] -= fcr[q] * u_i[q] + fci[q] * u_r[q]
+            for q in range(m):
+                weak[s, f0 + q] = 1 if wk[q] > 0.0 else 0
             if stop_after == 5:
                 continue
             # back substitution
             for j in range(n_src):
                 for i in range(p - 1, -1, -1):
-                    for q in range(m):
-                        accr[q] = xr[i, j, q]
-                        acci[q] = xi[i, j, q]
+                    d_r = xr[i * n_src + j]
+                    d_i = xi[i * n_src + j]
                     for l in range(i + 1, p):
                         t = tri[i, l]
+                        a_r = kr[t]
+                        a_i = ki[t]
+                        u_r = xr[l * n_src + j]
+                        u_i = xi[l * n_src + j]
                         for q in range(m):
-                            accr[q] -= kr[t, q] * xr[l, j, q] - ki[t, q] * xi[l, j, q]
-                            acci[q] -= kr[t, q] * xi[l, j, q] + ki[t, q] * xr[l, j, q]
-                    ti_ = tri[i, i]
+                            d_r[q] -= a_r[q] * u_r[q] - a_i[q] * u_i[q]
+                        for q in range(m):
+                            d_i[q] -= a_r[q] * u_i[q] + a_i[q] * u_r[q]
+                    p_r = pr[i]
+                    p_i = pim[i]
                     for q in range(m):
-                        a = kr[ti_, q]
-                        bb = ki[ti_, q]
-                        inv = 1.0 / (a * a + bb * bb)
-                        xr[i, j, q] = (accr[q] * a + acci[q] * bb) * inv
-                        xi[i, j, q] = (acci[q] * a - accr[q] * bb) * inv
+                        a = d_r[q]
+                        bb = d_i[q]
+                        d_r[q] = a * p_r[q] - bb * p_i[q]
+                        d_i[q] = a * p_i[q] + bb * p_r[q]
             if stop_after == 6:
                 continue
             # outputs: H_F = x, H_U = x / M~, modal T_n H_U
@@ -616,56 +689,71 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                 for i in range(p):
                     b = dof_block[i]
                     for q in range(m):
-                        pa[q] = 0.0
-                        pf[q] = 0.0
-                        p0[q] = 0.0
-                    for mm in range(mptr[b], mptr[b + 1]):
-                        for q in range(m):
-                            pmod[mm, q] = 0.0
+                        acc[q] = 0.0
                     for j in range(n_src):
+                        d_r = xr[i * n_src + j]
+                        d_i = xi[i * n_src + j]
+                        sj = s_in[f0:f0 + m, j]
                         for q in range(m):
-                            sj = s_in[f0 + q, j]
-                            fr = xr[i, j, q]
-                            fim = xi[i, j, q]
-                            inv = 1.0 / (mr[i, q] * mr[i, q] + mi[i, q] * mi[i, q])
-                            ur = (fr * mr[i, q] + fim * mi[i, q]) * inv
-                            ui = (fim * mr[i, q] - fr * mi[i, q]) * inv
-                            pf[q] += (fr * fr + fim * fim) * sj
-                            pa[q] += (ur * ur + ui * ui) * sj
-                            p0[q] += (a0r[i, j, q] * a0r[i, j, q] + a0i[i, j, q] * a0i[i, j, q]) * sj
-                            for mm in range(mptr[b], mptr[b + 1]):
-                                hr = tr[mm, q] * ur - ti[mm, q] * ui
-                                hi_ = tr[mm, q] * ui + ti[mm, q] * ur
-                                pmod[mm, q] += (hr * hr + hi_ * hi_) * sj
+                            acc[q] += (d_r[q] * d_r[q] + d_i[q] * d_i[q]) * sj[q]
                     ca = cols[0, i]
                     cf = cols[1, i]
                     c0 = cols[2, i]
-                    for q in range(m):
-                        if ca >= 0:
-                            psd_out[s, f0 + q, ca] = pa[q] * col_scale[ca]
-                        if cf >= 0:
-                            psd_out[s, f0 + q, cf] = pf[q] * col_scale[cf]
-                        if c0 >= 0:
-                            psd_out[s, f0 + q, c0] = p0[q] * col_scale[c0]
-                    for mm in range(mptr[b], mptr[b + 1]):
-                        cm = cols_modal[mm]
-                        if cm >= 0:
+                    mv = minv[i]
+                    if cf >= 0:
+                        sc = col_scale[cf]
+                        for q in range(m):
+                            psd_out[s, f0 + q, cf] = acc[q] * sc
+                    if ca >= 0:
+                        sc = col_scale[ca]
+                        for q in range(m):
+                            psd_out[s, f0 + q, ca] = acc[q] * mv[q] * sc
+                    if want_modal:
+                        for mm in range(mptr[b], mptr[b + 1]):
+                            cm = cols_modal[mm]
+                            if cm >= 0:
+                                sc = col_scale[cm]
+                                t_r = tr[mm]
+                                t_i = ti[mm]
+                                for q in range(m):
+                                    psd_out[s, f0 + q, cm] = ((t_r[q] * t_r[q] + t_i[q] * t_i[q])
+                                                              * (acc[q] * mv[q])) * sc
+                    if c0 >= 0:
+                        for q in range(m):
+                            acc2[q] = 0.0
+                        for j in range(n_src):
+                            r0 = rr[i, j]
+                            src_r = mod[n_tri + i * n_src + j, f0:f0 + m]
+                            src_i = mod[n_tri + i * n_src + j, n_f + f0:n_f + f0 + m]
+                            sj = s_in[f0:f0 + m, j]
                             for q in range(m):
-                                psd_out[s, f0 + q, cm] = pmod[mm, q] * col_scale[cm]
+                                a = r0 + w2[q] * src_r[q]
+                                bb = w2[q] * src_i[q]
+                                acc2[q] += (a * a + bb * bb) * sj[q]
+                        sc = col_scale[c0]
+                        for q in range(m):
+                            psd_out[s, f0 + q, c0] = acc2[q] * sc
                 continue
             # complex transfer functions
             for i in range(p):
                 b = dof_block[i]
+                m_r = mr[i]
+                m_i = mi[i]
+                mv = minv[i]
                 for j in range(n_src):
+                    d_r = xr[i * n_src + j]
+                    d_i = xi[i * n_src + j]
+                    r0 = rr[i, j]
+                    src_r = mod[n_tri + i * n_src + j, f0:f0 + m]
+                    src_i = mod[n_tri + i * n_src + j, n_f + f0:n_f + f0 + m]
                     for q in range(m):
-                        fr = xr[i, j, q]
-                        fim = xi[i, j, q]
-                        inv = 1.0 / (mr[i, q] * mr[i, q] + mi[i, q] * mi[i, q])
-                        ur = (fr * mr[i, q] + fim * mi[i, q]) * inv
-                        ui = (fim * mr[i, q] - fr * mi[i, q]) * inv
+                        fr = d_r[q]
+                        fim = d_i[q]
+                        ur = (fr * m_r[q] + fim * m_i[q]) * mv[q]
+                        ui = (fim * m_r[q] - fr * m_i[q]) * mv[q]
                         hf_out[s, f0 + q, i, j] = complex(fr, fim)
                         hu_out[s, f0 + q, i, j] = complex(ur, ui)
-                        a0_out[s, f0 + q, i, j] = complex(a0r[i, j, q], a0i[i, j, q])
+                        a0_out[s, f0 + q, i, j] = complex(r0 + w2[q] * src_r[q], w2[q] * src_i[q])
                         for mm in range(mptr[b], mptr[b + 1]):
                             hm_out[s, f0 + q, mm, j] = complex(tr[mm, q] * ur - ti[mm, q] * ui,
                                                                tr[mm, q] * ui + ti[mm, q] * ur)
