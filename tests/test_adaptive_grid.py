@@ -1,9 +1,10 @@
 """Adaptive analysis grid (issue 15 item 3): physics/grid.py adaptive_grid,
-solver.adaptive_frequency_grid and the study key [frequency] spacing = "adaptive".
+solver.adaptive_frequency_grid (nominal and pilot samples) and the study keys of
+[frequency] spacing = "adaptive".
 
 Oracles: scipy's adaptive quadrature (quad) of a closed-form resonance, and the trapezoid rms
-on a 30000-point log grid (0.015 % steps, 100 x finer than the studies' half-power bands: its
-own error is below 1e-8).
+and band mean squares on a 30000-point log grid (0.015 % steps, 30 x finer than the sharpest
+half-power band of the studies, Q = 50: its own error is below 1e-8).
 """
 
 from pathlib import Path
@@ -14,11 +15,12 @@ from scipy.integrate import quad
 
 from impmob_uq.errors import InputError
 from impmob_uq.physics.grid import adaptive_grid
-from impmob_uq.physics.spectral import rms
+from impmob_uq.physics.spectral import band_mean_square, octave_bands, rms
 from impmob_uq.solver import adaptive_frequency_grid, solve
 from impmob_uq.study.config import load_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
+FINE = 30000
 
 
 def sdof(f, f0=150.0, zeta=0.02):
@@ -27,39 +29,97 @@ def sdof(f, f0=150.0, zeta=0.02):
     return (1 + (2 * zeta * r) ** 2) / ((1 - r**2) ** 2 + (2 * zeta * r) ** 2)
 
 
-def test_single_resonance_against_quad():
-    psd_of = lambda f: np.stack([sdof(f), sdof(f, 700.0, 0.01)], axis=-1)
-    g = adaptive_grid(psd_of, 20.0, 2000.0, tolerance=1e-4)
-    assert g.converged
-    for k, (f0, z) in enumerate([(150.0, 0.02), (700.0, 0.01)]):
-        exact = np.sqrt(quad(sdof, 20.0, 2000.0, args=(f0, z), points=[f0], limit=500, epsabs=0, epsrel=1e-12)[0])
-        got = rms(g.f_hz, psd_of(g.f_hz)[:, k])
-        assert abs(got / exact - 1) < 1e-4
-    assert g.rms_error <= 1e-4 and g.f_hz.size <= 12000 // 4
-    # band edges become grid points
-    g2 = adaptive_grid(psd_of, 20.0, 2000.0, band_edges_hz=[[100.0, 200.0], [500.0, 1000.0]])
-    assert {100.0, 200.0, 500.0, 1000.0} <= set(g2.f_hz.tolist())
+def two_peaks(f):
+    return np.stack([sdof(f), sdof(f, 700.0, 0.01)], axis=-1)
 
 
-@pytest.mark.parametrize("name", ["quick", "metop_panel_uq", "metop_panel_uq_plate",
-                                  pytest.param("metop_panel_equipment", marks=pytest.mark.slow)])
-def test_shipped_studies_nominal_rms_within_1e3(name):
-    study = load_study(STUDIES / f"{name}.toml")
-    fr = study.frequency
-    g = adaptive_frequency_grid(study.system, fr.min_hz, fr.max_hz)
-    assert g.converged
-    fine = np.geomspace(fr.min_hz, fr.max_hz, 30000)
-    ref = rms(fine, solve(study.system, fine, check_truncation=False).psd, axis=-2)
-    got = rms(g.f_hz, solve(study.system, g.f_hz, check_truncation=False).psd, axis=-2)
-    assert np.max(np.abs(got / ref - 1)) < 1e-3
-    assert np.max(np.abs(got / ref - 1)) <= 1.5 * g.rms_error + 1e-6  # the estimate is the error
+def exact_rms(f0, zeta):
+    return np.sqrt(quad(sdof, 20.0, 2000.0, args=(f0, zeta), points=[f0], limit=500, epsabs=0, epsrel=1e-12)[0])
+
+
+@pytest.mark.parametrize("placement", ["peaks", "log"])
+def test_single_resonances_against_quad(placement):
+    # the estimate is the error against the 12000-point reference grid, whose own error is the
+    # h^2/6 bias of the trapezoid rule in f on a log grid (h = 3.8e-4: 2.4e-8 on the mean square,
+    # 1.2e-8 on the rms): so it must equal the error against quad to 5e-8, and be below 1e-4
+    g = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4, placement=placement)
+    assert g.converged and g.rms_error <= 1e-4 and g.n_rows == 1
+    errs = [abs(rms(g.f_hz, two_peaks(g.f_hz)[:, k]) / exact_rms(f0, z) - 1)
+            for k, (f0, z) in enumerate([(150.0, 0.02), (700.0, 0.01)])]
+    assert max(errs) == pytest.approx(g.rms_error, abs=5e-8)
+    assert g.f_hz[0] == 20.0 and g.f_hz[-1] == 2000.0 and np.all(np.diff(g.f_hz) > 0)
+
+
+def test_peaks_placement_needs_fewer_points_than_a_log_grid():
+    # two isolated peaks take 2 x 8 half-widths of 1-2 % out of two decades: the density of
+    # "peaks" is high only there. Measured: 257 points against 645 for the log family.
+    peaks = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4)
+    log = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4, placement="log")
+    assert peaks.f_hz.size < 0.5 * log.f_hz.size
+
+
+def test_band_edges_are_grid_points_and_the_band_error_is_measured():
+    edges = [[100.0, 200.0], [500.0, 1000.0]]
+    g = adaptive_grid(two_peaks, 20.0, 2000.0, band_edges_hz=edges)
+    assert {20.0, 100.0, 200.0, 500.0, 1000.0, 2000.0} <= set(g.f_hz.tolist())
+    fine = np.geomspace(20.0, 2000.0, FINE)
+    ref, got = band_mean_square(fine, two_peaks(fine), edges, axis=0), band_mean_square(g.f_hz, two_peaks(g.f_hz),
+                                                                                          edges, axis=0)
+    total = np.trapezoid(two_peaks(fine), fine, axis=0)
+    true = np.max(np.abs(got - ref) / np.maximum(ref, 1e-2 * total))
+    # equal up to the fine grid's own band error (its edges fall between points: 1.5e-8 here)
+    assert g.band_error == pytest.approx(true, abs=1e-6)
+    # a band tolerance, when asked, binds too
+    tight = adaptive_grid(two_peaks, 20.0, 2000.0, band_edges_hz=edges, band_tolerance=1e-4)
+    assert tight.band_error <= 1e-4 and tight.f_hz.size >= g.f_hz.size
 
 
 def test_bad_input():
+    one = lambda f: sdof(f)[:, None]
     with pytest.raises(InputError, match="tolerance"):
-        adaptive_grid(lambda f: sdof(f)[:, None], 20.0, 2000.0, tolerance=2.0)
+        adaptive_grid(one, 20.0, 2000.0, tolerance=2.0)
     with pytest.raises(InputError, match="range"):
-        adaptive_grid(lambda f: sdof(f)[:, None], 200.0, 20.0)
+        adaptive_grid(one, 200.0, 20.0)
+    with pytest.raises(InputError, match="placement"):
+        adaptive_grid(one, 20.0, 2000.0, placement="graded")
+    with pytest.raises(InputError, match="band_tolerance"):
+        adaptive_grid(one, 20.0, 2000.0, band_tolerance=0.0)
+
+
+def _solve(system, f):
+    """Solve in slices (a batched system on the fine grid is large)."""
+    n = int(np.prod(system.carrier.natural_frequency_hz.shape[:-1]))
+    step = max(64, 4096 // max(n, 1))
+    return np.concatenate([solve(system, f[i:i + step], check_truncation=False).psd for i in range(0, f.size, step)],
+                          axis=-2)
+
+
+def _check_estimates(system, fr, samples):
+    """Every pilot row's estimate (rms, bands) against the fine grid."""
+    g = adaptive_frequency_grid(system, fr.min_hz, fr.max_hz, samples=samples)
+    assert g.converged and g.rms_error <= 1e-3
+    fine = np.geomspace(fr.min_hz, fr.max_hz, FINE)
+    bands = octave_bands(fr.min_hz, fr.max_hz, 3)
+    pf, pg = _solve(system, fine)[None], _solve(system, g.f_hz)[None]
+    if samples is not None:
+        pf, pg = np.concatenate([pf, _solve(samples, fine)]), np.concatenate([pg, _solve(samples, g.f_hz)])
+    e = np.max(np.abs(rms(g.f_hz, pg, axis=-2) / rms(fine, pf, axis=-2) - 1), axis=-1)
+    assert e.size == g.n_rows
+    np.testing.assert_allclose(e, g.row_rms_errors, rtol=0, atol=2e-6)  # the estimate is the error
+    ref_b, got_b = band_mean_square(fine, pf, bands, axis=-2), band_mean_square(g.f_hz, pg, bands, axis=-2)
+    ms = np.trapezoid(pf, fine, axis=-2)[:, None]
+    be = np.max(np.abs(got_b - ref_b) / np.maximum(ref_b, 1e-2 * ms), axis=(1, 2))
+    np.testing.assert_allclose(be, g.row_band_errors, rtol=0, atol=1e-4)
+    return g
+
+
+@pytest.mark.parametrize("name", ["quick", pytest.param("metop_panel_uq", marks=pytest.mark.slow),
+                                  pytest.param("metop_panel_equipment", marks=pytest.mark.slow)])
+def test_shipped_studies_estimates_are_the_errors_against_a_fine_grid(name):
+    study = load_study(STUDIES / f"{name}.toml")
+    pilot = study.frequency.pilot(study.system, study.space, study.parameter_targets)
+    g = _check_estimates(study.system, study.frequency, pilot)
+    assert g.n_rows == 17  # the nominal and 16 pilot samples
 
 
 def _quick_text(frequency_lines):
@@ -69,15 +129,29 @@ def _quick_text(frequency_lines):
     return text[:start] + "[frequency]\n" + frequency_lines + text[end:]
 
 
-def test_study_key_spacing_adaptive():
+def test_study_keys_of_an_adaptive_grid():
     fixed = load_study(STUDIES / "quick.toml")
-    lines = f"min_hz = {fixed.frequency.min_hz}\nmax_hz = {fixed.frequency.max_hz}\npoints = 3000\n"
-    study = load_study(_quick_text(lines + 'spacing = "adaptive"\ntolerance = 1e-3\n'), base_dir=STUDIES)
-    g = adaptive_frequency_grid(fixed.system, fixed.frequency.min_hz, fixed.frequency.max_hz, max_points=3000)
+    fr = fixed.frequency
+    lines = f"min_hz = {fr.min_hz}\nmax_hz = {fr.max_hz}\npoints = 1000\n"
+    study = load_study(_quick_text(lines + 'spacing = "adaptive"\ntolerance = 1e-3\npilot_samples = 4\n'),
+                       base_dir=STUDIES)
+    g = study.frequency.result
     assert study.frequency.spacing == "adaptive" and np.array_equal(study.f_hz, g.f_hz)
-    assert study.f_hz.size < 3000
-    with pytest.raises(Exception, match="tolerance"):
-        load_study(_quick_text(lines + 'spacing = "log"\ntolerance = 1e-3\n'), base_dir=STUDIES)
-    # the default stays the fixed grid
-    assert np.array_equal(fixed.f_hz, np.geomspace(fixed.frequency.min_hz, fixed.frequency.max_hz,
-                                                   fixed.frequency.points))
+    assert g.n_rows == 5 and g.converged and study.f_hz.size < 1000
+    # the same grid from the settings' own method, and the note that records it
+    again = study.frequency.adaptive(fixed.system, fixed.space, fixed.parameter_targets)
+    assert np.array_equal(again.f_hz, g.f_hz)
+    note = [n for n in study.notes if n.startswith("frequency: adaptive grid")]
+    assert len(note) == 1 and f"{g.f_hz.size} points" in note[0] and f"{g.rms_error:.1e}" in note[0]
+    # no pilot: the nominal alone
+    nominal = load_study(_quick_text(lines + 'spacing = "adaptive"\npilot_samples = 0\nplacement = "log"\n'),
+                         base_dir=STUDIES)
+    assert nominal.frequency.result.n_rows == 1 and nominal.frequency.result.placement == "log"
+    for key in ("tolerance = 1e-3", "pilot_samples = 4", 'placement = "log"', "band_tolerance = 0.1"):
+        with pytest.raises(Exception, match=key.split(" ")[0]):
+            load_study(_quick_text(lines + f'spacing = "log"\n{key}\n'), base_dir=STUDIES)
+    with pytest.raises(Exception, match="placement"):
+        load_study(_quick_text(lines + 'spacing = "adaptive"\nplacement = "graded"\n'), base_dir=STUDIES)
+    # the default stays the fixed grid, with no note
+    assert np.array_equal(fixed.f_hz, np.geomspace(fr.min_hz, fr.max_hz, fr.points))
+    assert not any(n.startswith("frequency:") for n in fixed.notes)

@@ -1,48 +1,74 @@
 """Adaptive analysis grid: as few points as the coupled response needs (issue 15 item 3).
 
 The rms and band mean squares of computed spectra are trapezoid integrals on the analysis grid
-(:mod:`impmob_uq.physics.spectral`). On a resonance peak (a pole at distance ``b = zeta f_k``
-from the real frequency axis) the trapezoid rule on a *uniform* (in log f: locally uniform)
-grid converges like ``exp(-2 pi b / h)``: the errors of the flanks cancel. A grid whose step
-varies near a peak loses that cancellation and converges only like h^2, so grading the step
-towards each peak (tried: steps proportional to the distance to the nearest estimated pole)
-needs *more* points than a log grid for the same accuracy when the peaks are as dense as in
-the shipped studies (40-100 coupled peaks over 20-2000 Hz, half-power bands of 4-5 %). What
-is adaptive here is the number of points, against an error estimate:
+(:mod:`impmob_uq.physics.spectral`); the grid is the only freedom. The numerics behind it:
 
-1. the response is evaluated on a fine log reference grid (``reference_points``; its own
-   error is below 1e-8 at the shipped damping) and its mean squares and band mean squares
-   are the reference;
-2. the grid is the log grid of n points through the band edges (so that band mean squares
-   need no interpolation inside an interval), n the smallest (bisection on n) for which every
-   channel's rms is within ``tolerance`` of the reference and every band mean square within
-   ``band_tolerance`` (relative to max(band, ``band_floor`` x the channel's total));
-3. the error estimate returned is that difference on the chosen grid.
+* **Uniform steps of a smooth map converge exponentially.** Write the grid as ``ln f = U(t)`` at
+  integer ``t``. The trapezoid sum in f weighs point i by ``(f[i+1] - f[i-1]) / 2``, which is
+  ``f' (1 + U''/2 + U'**2/6 + U'''/(6 U'))`` with ``f' = df/dt``: the trapezoid rule in ``t`` of
+  ``P f'``, whose error on a resonance (a pole at ``u_k + i b_k`` in ``u = ln f``, ``b_k`` about
+  the modal damping ratio) is ``2 A_k exp(-2 pi b_k rho_k)`` times a phase factor (``A_k`` the
+  peak's mean square, ``rho_k = dt/du`` the density there, points per unit of ln f), plus the
+  weight terms. ``U'**2/6 = h**2/6`` is second order (h the step in ln f); ``U''/2 = h (dh/du)/2``
+  is an error wherever the step changes, so the step must change slowly across a peak's flanks.
+  Grading the step to the distance of the nearest peak, point by point, breaks both (a first
+  attempt: it needed more points than a log grid).
+* **Placement "peaks".** Each peak of the reference response of every pilot row (the nominal and
+  a few samples; every channel) gets the density ``rho_k = ln(2 s_k / eps) / (2 pi b_k)`` over
+  ``PEAK_HALF_WIDTHS`` half-widths (``s_k`` its share of the channel's mean square, taken as
+  ``pi b_k g_max / total``; ``b_k`` its half-width at half prominence in ln f; ``eps`` twice the
+  rms tolerance); a peak whose share is below ``eps / 2`` needs none. The density is at least
+  ``1 / base_step``, spread over +- ``smooth_width`` in ln f (a running maximum) and smoothed (a
+  Gaussian of half that width), so that the map is smooth on the scale of the flanks. The band
+  edges are grid points: between consecutive edges the points are uniform in ``t``, their number
+  rounded per band (a step change of a few % at an edge).
+* **Placement "log"**: a log grid of n points (no inserted edges: an edge inserted between two
+  log points is a local step change; on the main study it tripled the rms error of samples).
+* **The number of points is found against measured errors**: bisection on n (the density
+  scaled), the smallest n on which every channel's rms of every pilot row is within
+  ``tolerance`` of its value on the fine reference grid (and, only when asked, every band mean
+  square within ``band_tolerance``). The errors on the chosen grid are the returned estimates,
+  per pilot row.
 
-``psd_of`` may return several samples (leading axes): all must pass, so a grid made from the
-nominal and a few samples holds for the samples' shifted peaks too. Pure numerics: the
-response comes from a callable, so the physics layer needs no solver
+Band mean squares are not bound by default: a band is an open interval of the trapezoid rule,
+with end terms ``h**2/12 (g'(b) - g'(a))`` that are large when a peak sits on an edge; a 1e-2
+band tolerance needed 2-3 x the points the rms needs. Their error is measured (with
+:func:`~impmob_uq.physics.spectral.band_mean_square`, as the study computes them) and reported.
+
+The estimate holds for the pilot rows; a sample whose peaks are sharper than, or away from, the
+pilot's can be off by more (``benchmarks/bench_adaptive_grid.py`` measures held-out samples).
+Pure numerics: the response comes from a callable, so the physics layer needs no solver
 (:func:`impmob_uq.solver.adaptive_frequency_grid` wires it).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError
+from .spectral import band_mean_square, trapezoid_weights
 
 #: default relative tolerance on the rms of every channel (mean squares: twice it)
 DEFAULT_TOLERANCE = 1e-3
-#: a band's tolerance is relative to max(band mean square, BAND_FLOOR x the channel's total)
+#: a band's error is relative to max(band mean square, BAND_FLOOR x the channel's total)
 BAND_FLOOR = 1e-2
-#: default relative tolerance on the band mean squares (relative to max(band, BAND_FLOOR x total))
-DEFAULT_BAND_TOLERANCE = 1e-2
-#: points of the log reference grid
+#: default band tolerance: None, the band error is estimated and reported, not bound
+DEFAULT_BAND_TOLERANCE = None
+#: points of the log reference grid (0.04 % steps at 20-2000 Hz: its own error is below 1e-8
+#: down to 0.5 % damping)
 REFERENCE_POINTS = 12000
 #: fewest points of a grid
 MIN_POINTS = 20
+#: largest step in ln f of the floor density of placement "peaks", before scaling [-]
+BASE_STEP = 0.05
+#: half-widths of a peak over which its density holds
+PEAK_HALF_WIDTHS = 4.0
+#: each peak's density is spread over +- this in ln f, then smoothed
+SMOOTH_WIDTH = 0.1
+PLACEMENTS = ("peaks", "log")
+DEFAULT_PLACEMENT = "peaks"
 
 
 @dataclass(frozen=True)
@@ -53,19 +79,38 @@ class AdaptiveGrid:
     ----------
     f_hz : (n,) the grid [Hz]
     rms_error : float
-        Largest relative rms error of a channel (over channels and samples) against the
+        Largest relative rms error of a channel (over channels and pilot rows) against the
         reference grid.
     band_error : float
-        Largest error of a band mean square against the reference grid, relative to max(band,
-        ``band_floor`` x the channel's total).
+        Largest error of a band mean square (over bands, channels and pilot rows) against the
+        reference grid, relative to max(band, ``band_floor`` x the channel's total); 0 without
+        bands.
     converged : bool
         False when no grid up to ``max_points`` met the tolerance (the largest is returned).
+    row_rms_errors, row_band_errors : (B,) ndarray
+        The same per pilot row (the leading axes of the response, flattened).
+    reference_points : int
+        Points of the reference grid.
+    placement : str
+        ``"peaks"`` or ``"log"``.
+    n_peaks : int
+        Peaks (over rows and channels) that set the density of ``"peaks"``.
     """
 
     f_hz: np.ndarray
     rms_error: float
     band_error: float
     converged: bool
+    row_rms_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    row_band_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    reference_points: int = REFERENCE_POINTS
+    placement: str = DEFAULT_PLACEMENT
+    n_peaks: int = 0
+
+    @property
+    def n_rows(self) -> int:
+        """Pilot rows the estimate holds for."""
+        return int(self.row_rms_errors.size)
 
 
 def _as_batch(psd, n_f):
@@ -78,31 +123,19 @@ def _as_batch(psd, n_f):
 
 
 def _mean_squares(f, p, edges):
-    """Trapezoid mean squares (B, C) and band mean squares (n_bands, B, C) on the grid f."""
-    w = np.zeros(f.size)
-    half = 0.5 * np.diff(f)
-    w[:-1] += half
-    w[1:] += half
-    total = np.einsum("bfc,f->bc", p, w)
-    if edges is None:
-        return total, None
-    bands = []
-    for lo, hi in edges:
-        inside = (f >= lo * (1 - 1e-12)) & (f <= hi * (1 + 1e-12))
-        ix = np.flatnonzero(inside)
-        if ix.size < 2:
-            bands.append(np.zeros_like(total))
-            continue
-        fs = f[ix]
-        wb = np.zeros(fs.size)
-        hb = 0.5 * np.diff(fs)
-        wb[:-1] += hb
-        wb[1:] += hb
-        bands.append(np.einsum("bfc,f->bc", p[:, ix], wb))
-    return total, np.asarray(bands)
+    """Trapezoid mean squares (B, C) and band mean squares (B, n_bands, C) on the grid f, as the
+    study computes them (:mod:`impmob_uq.physics.spectral`)."""
+    total = np.einsum("bfc,f->bc", p, trapezoid_weights(f))
+    return total, None if edges is None else band_mean_square(f, p, edges, axis=-2)
 
 
-def _grid(fmin, fmax, n, edges):
+def _dedupe(f):
+    f = np.unique(f)
+    return f[np.concatenate([[True], np.diff(f) > 1e-9 * f[1:]])]
+
+
+def _reference_grid(fmin, fmax, n, edges):
+    """Log grid with the band edges inserted (fine enough that the insertions do not matter)."""
     f = np.geomspace(fmin, fmax, int(n))
     if edges is not None:
         f = np.unique(np.concatenate([f, edges.ravel()]))
@@ -111,30 +144,109 @@ def _grid(fmin, fmax, n, edges):
     return f
 
 
-def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float = DEFAULT_TOLERANCE,
-                  band_edges_hz=None, reference_points: int = REFERENCE_POINTS, max_points: int | None = None,
-                  band_floor: float = BAND_FLOOR, band_tolerance: float = DEFAULT_BAND_TOLERANCE) -> AdaptiveGrid:
-    """The smallest log grid (through the band edges) on [f_min_hz, f_max_hz] on which the
-    trapezoid rms of every channel of ``psd_of`` is within ``tolerance`` (relative) of its value
-    on the reference grid, and every band mean square within ``band_tolerance`` (module docstring).
+def _breaks(fmin, fmax, edges):
+    """Segment ends [Hz]: the range ends and the band edges."""
+    b = [fmin, fmax] if edges is None else np.concatenate([[fmin, fmax], edges.ravel()])
+    return _dedupe(np.clip(b, fmin, fmax))
+
+
+def peak_density(f_ref, psd_ref, mean_squares, tolerance, *, base_step=BASE_STEP, smooth_width=SMOOTH_WIDTH):
+    """Points per unit of ln f that the peaks of the reference response need (module docstring).
 
     Parameters
     ----------
-    psd_of : callable (n,) grid [Hz] -> (..., n, n_channels) PSDs (any leading sample axes)
+    f_ref : (F,) reference grid [Hz] (log spaced)
+    psd_ref : (B, F, C) response on it
+    mean_squares : (B, C) its mean squares
+    tolerance : float
+        Relative rms tolerance.
+    base_step : float
+        Largest step in ln f (the floor density is ``1 / base_step``).
+    smooth_width : float
+        Half-width in ln f of the running maximum; the Gaussian smoothing has half of it.
+
+    Returns
+    -------
+    rho : (F,) density on ``f_ref`` [1/unit of ln f]
+    n_peaks : int
+        Peaks that need points.
+    """
+    from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+    from scipy.signal import find_peaks, peak_widths
+
+    u = np.log(f_ref)
+    du = np.gradient(u)
+    eps = 2.0 * tolerance
+    rho = np.full(u.size, 1.0 / base_step)
+    n_peaks = 0
+    g_all = psd_ref * f_ref[None, :, None]  # the integrand in ln f
+    for b in range(g_all.shape[0]):
+        for c in range(g_all.shape[2]):
+            g, total = g_all[b, :, c], mean_squares[b, c]
+            if not (total > 0 and np.all(np.isfinite(g))):
+                continue
+            pk, prop = find_peaks(g, prominence=1e-3 * g.max())
+            if pk.size == 0:
+                continue
+            half = 0.5 * peak_widths(g, pk, rel_height=0.5, prominence_data=(
+                prop["prominences"], prop["left_bases"], prop["right_bases"]))[0] * du[pk]
+            half = np.maximum(half, du[pk])
+            need = 2.0 * np.minimum(np.pi * half * g[pk] / total, 1.0) / eps
+            keep = need > 1.0
+            for k, hb, nd in zip(pk[keep], half[keep], need[keep]):
+                lo, hi = np.searchsorted(u, [u[k] - PEAK_HALF_WIDTHS * hb, u[k] + PEAK_HALF_WIDTHS * hb])
+                np.maximum(rho[lo:hi + 1], max(np.log(nd), 1.0) / (2 * np.pi * hb), out=rho[lo:hi + 1])
+                n_peaks += 1
+    if n_peaks and smooth_width > 0:
+        w = max(round(smooth_width / float(np.median(du))), 1)
+        rho = gaussian_filter1d(maximum_filter1d(rho, 2 * w + 1, mode="nearest"), w / 2, mode="nearest")
+    return rho, n_peaks
+
+
+def _placed_grid(u_ref, cum, n, breaks_hz):
+    """About n points, uniform in the cumulative density ``cum`` (on ``u_ref = ln f``) between
+    consecutive breaks [Hz], an integer number of intervals per segment; the breaks exactly."""
+    cb = np.interp(np.log(breaks_hz), u_ref, cum)
+    dc = np.diff(cb)
+    m = np.maximum(1, np.rint((int(n) - 1) * dc / (cb[-1] - cb[0])).astype(int))
+    c = np.concatenate([np.linspace(cb[j], cb[j + 1], m[j] + 1)[:-1] for j in range(dc.size)] + [cb[-1:]])
+    f = np.exp(np.interp(c, cum, u_ref))
+    f[np.cumsum(np.concatenate([[0], m]))] = breaks_hz
+    return np.clip(f, breaks_hz[0], breaks_hz[-1])
+
+
+def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float = DEFAULT_TOLERANCE,
+                  band_edges_hz=None, reference_points: int = REFERENCE_POINTS, max_points: int | None = None,
+                  band_floor: float = BAND_FLOOR, band_tolerance: float | None = DEFAULT_BAND_TOLERANCE,
+                  placement: str = DEFAULT_PLACEMENT, base_step: float = BASE_STEP,
+                  smooth_width: float = SMOOTH_WIDTH) -> AdaptiveGrid:
+    """The smallest grid on [f_min_hz, f_max_hz] on which the trapezoid rms of every channel of
+    every row of ``psd_of`` is within ``tolerance`` (relative) of its value on the reference
+    grid; every band mean square within ``band_tolerance`` if that is given (module docstring).
+
+    Parameters
+    ----------
+    psd_of : callable (n,) grid [Hz] -> (..., n, n_channels) PSDs (any leading axes: the pilot
+        rows, e.g. the nominal and a few samples; all must pass)
     f_min_hz, f_max_hz : float [Hz]
     tolerance : float
         Relative tolerance on every channel's rms.
     band_edges_hz : (n_bands, 2) or OctaveBands or None
-        Bands whose mean squares must be right too; their edges (clipped to the range) become
-        grid points.
+        Bands whose mean squares are estimated (and bound with ``band_tolerance``); with
+        placement ``"peaks"`` their edges (clipped to the range) are grid points.
     reference_points : int
         Points of the log reference grid (the error is measured against it).
     max_points : int or None
         Most points of the result (default ``reference_points // 4``); ``converged`` is False
         when even that grid misses the tolerance.
     band_floor : float
-    band_tolerance : float
-        Tolerance on the band mean squares, relative to max(band, ``band_floor`` x total).
+    band_tolerance : float or None
+        Tolerance on the band mean squares, relative to max(band, ``band_floor`` x total); None:
+        estimated, not bound.
+    placement : {"peaks", "log"}
+        Density from the peaks of the reference response, or a log grid.
+    base_step, smooth_width : float
+        Floor density and smoothing of ``"peaks"`` (steps and widths in ln f).
 
     Returns
     -------
@@ -145,44 +257,71 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         raise InputError(f"adaptive_grid: range {f_min_hz!r}-{f_max_hz!r} Hz; expected 0 < f_min_hz < f_max_hz")
     if not (0 < tolerance < 0.5):
         raise InputError(f"adaptive_grid: tolerance {tolerance!r}; expected 0 < tolerance < 0.5 (relative rms)")
+    if band_tolerance is not None and not (0 < band_tolerance < 1):
+        raise InputError(f"adaptive_grid: band_tolerance {band_tolerance!r}; expected None or 0 < band_tolerance < 1")
+    if placement not in PLACEMENTS:
+        raise InputError(f"adaptive_grid: placement {placement!r}; expected one of {list(PLACEMENTS)}")
     if int(reference_points) < 100:
         raise InputError(f"adaptive_grid: reference_points {reference_points!r}; expected at least 100")
     n_max = int(reference_points) // 4 if max_points is None else int(max_points)
     if n_max < MIN_POINTS:
         raise InputError(f"adaptive_grid: max_points {max_points!r}; expected at least {MIN_POINTS}")
+    if not (0 < base_step < 1) or not (0 <= smooth_width < 1):
+        raise InputError(f"adaptive_grid: base_step {base_step!r}, smooth_width {smooth_width!r}; expected "
+                         "0 < base_step < 1 and 0 <= smooth_width < 1 (in ln f)")
     edges = None
     if band_edges_hz is not None:
         edges = np.asarray(getattr(band_edges_hz, "edges_hz", band_edges_hz), dtype=float).reshape(-1, 2)
         edges = np.clip(edges, fmin, fmax)
         edges = edges[edges[:, 1] > edges[:, 0]]
-    f_ref = _grid(fmin, fmax, reference_points, edges)
-    ms_ref, band_ref = _mean_squares(f_ref, _as_batch(psd_of(f_ref), f_ref.size), edges)
+    f_ref = _reference_grid(fmin, fmax, reference_points, edges)
+    p_ref = _as_batch(psd_of(f_ref), f_ref.size)
+    ms_ref, band_ref = _mean_squares(f_ref, p_ref, edges)
     scale = np.where(ms_ref > 0, ms_ref, np.inf)
-    base = None if edges is None else np.maximum(band_ref, band_floor * ms_ref[None])
+    base = None if edges is None else np.maximum(band_ref, band_floor * ms_ref[:, None, :])
     base = None if base is None else np.where(base > 0, base, np.inf)
 
+    n_peaks = 0
+    if placement == "peaks":
+        rho, n_peaks = peak_density(f_ref, p_ref, ms_ref, tolerance, base_step=base_step, smooth_width=smooth_width)
+        u_ref = np.log(f_ref)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(u_ref))])
+        brk = _breaks(fmin, fmax, edges)
+
+        def make(n):
+            return _placed_grid(u_ref, cum, n, brk)
+    else:
+        def make(n):
+            return np.geomspace(fmin, fmax, int(n))
+
     def errors(n):
-        f = _grid(fmin, fmax, n, edges)
+        f = make(n)
         ms, band = _mean_squares(f, _as_batch(psd_of(f), f.size), edges)
-        rms_err = float(np.max(np.abs(np.sqrt(ms / scale) - 1.0), initial=0.0))
-        band_err = 0.0 if edges is None else float(np.max(np.abs(band - band_ref) / base, initial=0.0))
-        return f, rms_err, band_err
+        rows = np.max(np.abs(np.sqrt(ms / scale) - 1.0), axis=-1, initial=0.0)
+        brows = np.zeros(rows.size) if edges is None else np.max(np.abs(band - band_ref) / base, axis=(1, 2),
+                                                                 initial=0.0)
+        return f, rows, brows
 
     def ok(e):
-        return e[1] <= tolerance and e[2] <= band_tolerance
+        return float(e[1].max(initial=0.0)) <= tolerance and (
+            band_tolerance is None or float(e[2].max(initial=0.0)) <= band_tolerance)
+
+    def result(e, converged):
+        return AdaptiveGrid(e[0], float(e[1].max(initial=0.0)), float(e[2].max(initial=0.0)), converged, e[1], e[2],
+                            int(f_ref.size), placement, n_peaks)
 
     lo, hi = MIN_POINTS, n_max
     e_hi = errors(hi)
     if not ok(e_hi):
-        return AdaptiveGrid(e_hi[0], e_hi[1], e_hi[2], False)
+        return result(e_hi, False)
     e_lo = errors(lo)
     if ok(e_lo):
-        return AdaptiveGrid(e_lo[0], e_lo[1], e_lo[2], True)
-    while hi - lo > 1:  # smallest passing n (the error falls with n, up to rounding of the flanks)
+        return result(e_lo, True)
+    while hi - lo > 1:  # smallest passing n (the error falls with n, up to the phases of the peaks)
         mid = (lo + hi) // 2
         e = errors(mid)
         if ok(e):
             hi, e_hi = mid, e
         else:
             lo = mid
-    return AdaptiveGrid(e_hi[0], e_hi[1], e_hi[2], True)
+    return result(e_hi, True)

@@ -318,6 +318,7 @@ def _parse_uq(src: _Source, problems: Problems, kind: str) -> Study | None:
                 problems.add(f"sampling.{name}", str(exc))
     if problems:
         return None
+    freq, notes = freq.resolved(system, space, targets, notes)  # adaptive grid: its size and error as a note
     study = Study(
         path=src.path, text=src.text, sha256=src.sha256, info=info,
         frequency=freq, f_hz=freq.grid(system), carrier=carrier_settings, system=system, space=space,

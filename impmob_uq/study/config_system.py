@@ -8,7 +8,7 @@ The keys, units and defaults are documented in ``docs/study_file.md``.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ CARRIER_KINDS = ("file", "plate", "table") + FE_CARRIER_KINDS
 #: unit names: letters, digits, '_' and '-' (no dots: "unit:NAME.field" targets)
 UNIT_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
-_FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance")
+_FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance", "band_tolerance", "pilot_samples", "placement")
 _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "length_x_m", "length_y_m",
                  "first_frequency_hz", "bending_stiffness_nm", "damping", "q", "damping_model",
                  "max_frequency_hz", "use_residual", "damped_residual", "stiffness_damping_beta_s", "n_terms",
@@ -49,6 +49,14 @@ _SEGMENT_KEYS = ("slope_db_oct", "level", "to_hz")
 GENERIC_SPECS = ("gevs_qualification", "gevs_acceptance")
 
 
+#: pilot rows of an adaptive grid: uniform draws of the parameter space with this seed (fixed,
+#: so that the grid does not move with the study's seed)
+PILOT_SEED = 20150315
+#: default pilot samples of an adaptive grid (besides the nominal)
+PILOT_SAMPLES = 16
+PLACEMENTS = ("peaks", "log")
+
+
 @dataclass(frozen=True)
 class FrequencySettings:
     """Analysis grid ``[frequency]``.
@@ -59,8 +67,18 @@ class FrequencySettings:
     points : int
         Grid points (log, linear); the most points of an adaptive grid.
     spacing : {"log", "linear", "adaptive"}
-    tolerance : float
+    tolerance : float or None
         Adaptive grid: relative tolerance on every channel's rms (default 1e-3).
+    band_tolerance : float or None
+        Adaptive grid: tolerance on the third-octave band mean squares (default: estimated and
+        reported, not bound).
+    pilot_samples : int or None
+        Adaptive grid: samples of the parameter space (uniform draws, seed :data:`PILOT_SEED`)
+        whose responses must meet the tolerance besides the nominal's (default 16).
+    placement : str or None
+        Adaptive grid: ``"peaks"`` (default) or ``"log"`` (:mod:`impmob_uq.physics.grid`).
+    result : AdaptiveGrid or None
+        The adaptive grid once resolved (:meth:`resolved`).
     """
 
     min_hz: float
@@ -68,23 +86,72 @@ class FrequencySettings:
     points: int
     spacing: str = "log"
     tolerance: float | None = None
+    band_tolerance: float | None = None
+    pilot_samples: int | None = None
+    placement: str | None = None
+    result: object = field(default=None, compare=False, repr=False)
 
-    def grid(self, system) -> np.ndarray:
-        """The grid [Hz] for ``system``: :attr:`f_hz`, or the adaptive grid
-        (:func:`impmob_uq.solver.adaptive_frequency_grid`) of the nominal system."""
-        if self.spacing != "adaptive":
-            return self.f_hz
+    def pilot(self, system, space=None, targets=None):
+        """The pilot's batched system (:func:`impmob_uq.uq.apply.apply_samples` of
+        ``pilot_samples`` uniform draws of ``space``), or None (no space, no parameters, or
+        ``pilot_samples = 0``). ``targets``: parameter name -> target string."""
+        k = PILOT_SAMPLES if self.pilot_samples is None else int(self.pilot_samples)
+        if space is None or targets is None or k == 0 or space.dimension == 0:
+            return None
+        from ..uq.apply import apply_samples, bind
+
+        bindings = bind(system, space.names, [targets[n] for n in space.names], [p.mode for p in space.parameters])
+        unit = np.random.default_rng(PILOT_SEED).random((k, space.dimension))
+        return apply_samples(system, bindings, space.transform(unit))[0]
+
+    def adaptive(self, system, space=None, targets=None):
+        """The adaptive grid (:func:`impmob_uq.solver.adaptive_frequency_grid`) of the nominal
+        ``system`` and the pilot samples of ``space`` (:meth:`pilot`); warns when it misses the
+        tolerance within ``points``. Returns :class:`~impmob_uq.physics.grid.AdaptiveGrid`."""
         import warnings
 
         from ..solver import adaptive_frequency_grid
 
         g = adaptive_frequency_grid(system, self.min_hz, self.max_hz, tolerance=self.tolerance,
-                                    max_points=self.points, reference_points=max(12000, 4 * self.points))
+                                    samples=self.pilot(system, space, targets), max_points=self.points,
+                                    reference_points=max(12000, 4 * self.points), band_tolerance=self.band_tolerance,
+                                    placement=self.placement or "peaks")
         if not g.converged:
             warnings.warn(f"frequency: the adaptive grid of {g.f_hz.size} points (frequency.points) misses the "
                           f"tolerance (rms {g.rms_error:.1e}, bands {g.band_error:.1e}); raise frequency.points",
                           UserWarning, stacklevel=2)
-        return g.f_hz
+        return g
+
+    def resolved(self, system, space=None, targets=None, notes=()):
+        """``(settings, notes)``: for spacing "adaptive", these settings holding the adaptive grid
+        (``result``; :meth:`grid` returns it) and ``notes`` with a note of its size and error
+        estimates; else ``(self, notes)``."""
+        if self.spacing != "adaptive":
+            return self, tuple(notes)
+        g = self.adaptive(system, space, targets)
+        return replace(self, result=g), tuple(notes) + (self.describe_grid(g),)
+
+    def describe_grid(self, g) -> str:
+        """A note on the adaptive grid ``g``: its size and error estimates."""
+        k = g.n_rows - 1
+        pilot = (f"the nominal and {k} pilot samples (a sample of the design exceeds their largest error with "
+                 f"probability about 1/{k + 1})") if k else "the nominal"
+        bound = "bound" if self.band_tolerance is not None else "estimated, not bound"
+        return (f"frequency: adaptive grid of {g.f_hz.size} points ({g.placement}; at most {self.points}) "
+                f"{'meets' if g.converged else 'MISSES'} the rms tolerance "
+                f"{self.tolerance if self.tolerance is not None else 1e-3:g}: largest rms error {g.rms_error:.1e} "
+                f"over the output channels of {pilot}, against a {g.reference_points}-point reference grid; "
+                f"third-octave band mean squares within {g.band_error:.1e} (of the larger of the band and 1 % of "
+                f"the channel's total; {bound})")
+
+    def grid(self, system, space=None, targets=None) -> np.ndarray:
+        """The grid [Hz] for ``system``: :attr:`f_hz`, or the adaptive grid (the resolved one, else
+        :meth:`adaptive`)."""
+        if self.spacing != "adaptive":
+            return self.f_hz
+        if self.result is not None:
+            return self.result.f_hz
+        return self.adaptive(system, space, targets).f_hz
 
     @property
     def f_hz(self) -> np.ndarray:
@@ -154,14 +221,19 @@ def read_frequency(root: Table) -> FrequencySettings | None:
     n = t.integer("points", ge=2, le=200_000)
     spacing = t.string("spacing", "log", choices=("log", "linear", "adaptive"))
     tol = t.number("tolerance", None, gt=0, lt=0.5)
-    if tol is not None and spacing != "adaptive":
-        t.add("tolerance", f"{tol:g} is for spacing = 'adaptive' only; spacing is {spacing!r}")
+    band_tol = t.number("band_tolerance", None, gt=0, lt=1)
+    pilot = t.integer("pilot_samples", None, ge=0, le=1000)
+    placement = t.string("placement", None, choices=PLACEMENTS)
+    for key, value in (("tolerance", tol), ("band_tolerance", band_tol), ("pilot_samples", pilot),
+                       ("placement", placement)):
+        if value is not None and spacing != "adaptive":
+            t.add(key, f"{value!r} is for spacing = 'adaptive' only; spacing is {spacing!r}")
     if fmin is not None and fmax is not None and fmin >= fmax:
         t.add("max_hz", f"{fmax:g} Hz is not above min_hz = {fmin:g} Hz; expected min_hz < max_hz")
         return None
     if None in (fmin, fmax, n, spacing):
         return None
-    return FrequencySettings(fmin, fmax, n, spacing, tol)
+    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement)
 
 
 # --------------------------------------------------------------------------- units
