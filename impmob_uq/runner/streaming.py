@@ -90,7 +90,8 @@ class StreamRunResult:
 
 def evaluate_rows(ctx, task, index: int, start: int, outputs, batch_size: int, fail_fast: bool = False) -> ChunkResult:
     """Make the rows of ``task`` (a source's ``rows(start, stop)``), solve them in batches of
-    ``batch_size`` and keep the rms of the ``outputs`` columns (runs inside a worker).
+    ``batch_size`` and keep the rms of the ``outputs`` columns (runs inside a worker), and the
+    band mean squares when the context's reduction has bands (``ChunkResult.band_ms``).
 
     ``ChunkResult.seconds`` is the whole chunk; ``ChunkResult.timings`` (an attribute set here)
     splits it into ``design``, ``solve`` and ``reduce``."""
@@ -99,17 +100,18 @@ def evaluate_rows(ctx, task, index: int, start: int, outputs, batch_size: int, f
     t_design = time.perf_counter() - t0
     n = values.shape[0]
     t_solve = t_reduce = 0.0
-    out = None
+    out = bands = None
     failures = []
+    keep_bands = not isinstance(ctx, FunctionContext) and ctx.reduction.band_edges_hz is not None
     for a in range(0, n, int(batch_size)):
         v = values[a:a + int(batch_size)]
         t1 = time.perf_counter()
-        rms = None
+        rms = band = None
         if not isinstance(ctx, FunctionContext):
             try:
                 psd = _solve_rows(ctx, v)
                 t2 = time.perf_counter()
-                rms = reduce_psd(ctx, psd)[0]
+                rms, band, _ = reduce_psd(ctx, psd)
                 t_solve += t2 - t1
                 t_reduce += time.perf_counter() - t2
             except ImpmobError:
@@ -117,16 +119,20 @@ def evaluate_rows(ctx, task, index: int, start: int, outputs, batch_size: int, f
                     raise
         if rms is None:  # a plain function, or a batch with a failed sample: isolate it
             res = evaluate_chunk(ctx, index, start + a, v, fail_fast)
-            rms = res.rms
+            rms, band = res.rms, res.band_ms
             failures += res.failures
             t_solve += time.perf_counter() - t1
         rms = rms if outputs is None else rms[:, outputs]
         if out is None:
             out = np.empty((n, rms.shape[1]))
+            if keep_bands:
+                bands = np.empty((n,) + band.shape[1:], dtype=band.dtype)
         out[a:a + v.shape[0]] = rms
+        if keep_bands:
+            bands[a:a + v.shape[0]] = band
     if out is None:
         out = np.empty((0, 0 if outputs is None else len(outputs)))
-    res = ChunkResult(index, start, out, None, None, failures, time.perf_counter() - t0)
+    res = ChunkResult(index, start, out, bands, None, failures, time.perf_counter() - t0)
     res.timings = {"design": t_design, "solve": t_solve, "reduce": t_reduce}
     return res
 
@@ -319,3 +325,4 @@ def run_sobol_streamed(
     result = acc.result()
     run.seconds_parent["estimate"] = time.perf_counter() - t
     return result, run
+

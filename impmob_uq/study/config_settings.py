@@ -116,6 +116,11 @@ class DesignSettings:
     replicates : int
         Independently scrambled designs of the same size (randomized-QMC intervals, Sobol'
         only); 1 = the study's design alone with bootstrap intervals.
+    streamed : bool
+        Sobol' only: the design is made chunk by chunk and the indices come from sums
+        accumulated chunk by chunk (:mod:`impmob_uq.study.sobol_streamed`); no per-sample table.
+    blocks_per_chunk : int
+        Streamed Sobol' design: whole Saltelli base blocks per chunk (one task, one stored file).
     """
 
     name: str
@@ -125,6 +130,8 @@ class DesignSettings:
     options: dict = field(default_factory=dict)
     adaptive: dict = field(default_factory=dict)
     replicates: int = 1
+    streamed: bool = False
+    blocks_per_chunk: int = 16
 
     def expected_rows(self, space) -> int:
         """Model runs the design needs [-]."""
@@ -167,7 +174,7 @@ def read_sampling(root: Table) -> tuple[int | None, dict[str, DesignSettings]]:
         if None not in (method, n, s) and opts_ok:
             designs["monte_carlo"] = DesignSettings("monte_carlo", method, n, s, opts)
     sb = t.table("sobol", ("n_base", "second_order", "seed", "target_width", "max_n_base", "top", "interval",
-                           "replicates"), default=None)
+                           "replicates", "streamed", "blocks_per_chunk"), default=None)
     if sb is not None:
         n = sb.integer("n_base", ge=2)
         second = sb.boolean("second_order", False)
@@ -179,6 +186,15 @@ def read_sampling(root: Table) -> tuple[int | None, dict[str, DesignSettings]]:
         reps = sb.integer("replicates", 8, ge=3)
         if interval == "bootstrap" and sb.has("replicates"):
             sb.add("replicates", "only used with interval = 'replicates', not 'bootstrap'")
+        streamed = sb.boolean("streamed", False)
+        blocks = sb.integer("blocks_per_chunk", 16, ge=1)
+        if streamed is False and sb.has("blocks_per_chunk"):
+            sb.add("blocks_per_chunk", "only used with streamed = true")
+        if streamed and width is not None:
+            sb.add("streamed", "true cannot be combined with target_width (the adaptive design doubles N and "
+                   "re-estimates the indices on the whole sample, which the streamed sums cannot); expected "
+                   "streamed = false, or no target_width / max_n_base / top")
+            streamed = None
         if n is not None and not _is_power_of_two(n):
             sb.add("n_base", f"{n} is not a power of two; expected a power of two such as "
                    f"{2 ** (n.bit_length() - 1)} or {2 ** n.bit_length()} (Saltelli/Sobol' sequence balance)")
@@ -191,9 +207,9 @@ def read_sampling(root: Table) -> tuple[int | None, dict[str, DesignSettings]]:
             adaptive = {"target_width": width, "top": top, "max_n_base": n_max or (None if n is None else 8 * n)}
         elif sb.has("max_n_base") or sb.has("top"):
             sb.add("target_width", "needed when max_n_base or top is given (the adaptive Sobol' design)")
-        if None not in (n, second, s, interval, reps):
+        if None not in (n, second, s, interval, reps, streamed, blocks):
             designs["sobol"] = DesignSettings("sobol", "saltelli", n, s, {"calc_second_order": second}, adaptive,
-                                              reps if interval == "replicates" else 1)
+                                              reps if interval == "replicates" else 1, streamed, blocks)
     mo = t.table("morris", ("trajectories", "levels", "optimal_trajectories", "seed"), default=None)
     if mo is not None:
         n = mo.integer("trajectories", ge=2)

@@ -25,7 +25,7 @@ from .. import __version__
 from ..physics.spectral import octave_bands
 from ..runner import ChunkStore, Reduction, RunContext, run_design
 from ..solver import solve
-from . import summaries
+from . import sobol_streamed, summaries
 from .config import Study
 from .levels_stage import compute_levels
 from .load_cases import run_load_cases
@@ -82,7 +82,7 @@ def run_study(
     execution = _execution(study.run, n_jobs, backend, scheduler_address)
     settings = _design_settings(study, {"monte_carlo": n_monte_carlo, "sobol": n_sobol, "morris": n_morris})
     _preflight(study, settings, execution, chunk_dir)
-    designs = {key: d.make(study.space) for key, d in settings.items()}
+    designs = {key: _make_design(study, d) for key, d in settings.items()}
     with say.phase("nominal coupled response"):
         nominal = solve(study.system, study.f_hz, include_free=True, include_modal=True,
                         keep_paths=_has_acoustic_source(study))
@@ -95,6 +95,8 @@ def run_study(
     tables.update(levels.tables)
     summary = summaries.summary_table(study, {**tables, "levels_summary": levels.summary}, nominal)
     tables["summary"] = summary
+    if _streamed(designs.get("sobol")):
+        notes.append(sobol_streamed.streamed_note(designs["sobol"], len(replicas)))
     notes = tuple(study.notes) + tuple(notes)
     timings["total"] = time.perf_counter() - t0
     return StudyResult(
@@ -136,6 +138,17 @@ def _design_settings(study, overrides) -> dict:
     return {key: replace(d, n=int(overrides[key])) if overrides.get(key) else d for key, d in study.designs.items()}
 
 
+def _make_design(study, settings):
+    """The sample design of ``settings``: in memory, or streamed (a Sobol' design made chunk by chunk)."""
+    if settings.streamed:
+        return sobol_streamed.make_streamed_design(study, settings)
+    return settings.make(study.space)
+
+
+def _streamed(design) -> bool:
+    return bool(getattr(design, "streamed", False))
+
+
 def _reduction(study, key):
     """What the workers keep: PSDs (envelopes, levels) and the bare-carrier channels (blanket
     practice) for Monte Carlo only, band mean squares for Sobol."""
@@ -156,10 +169,13 @@ def _preflight(study, settings, execution, chunk_dir) -> None:
             rows = replace(d, n=d.adaptive["max_n_base"]).expected_rows(study.space)
         rows *= d.replicates if key == "sobol" else 1  # replicates are all kept until the summaries
         ctx = RunContext(study.system, study.bindings(), study.f_hz, _reduction(study, key))
-        est = estimate_run(ctx, rows, chunk_size=study.run.chunk_size, n_jobs=execution.n_jobs,
-                           store=chunk_dir is not None, label=f"sampling.{key}")
-        check_resources(est, results_root=None if chunk_dir is None else Path(chunk_dir).parent,
-                        hints=(f"lower sampling.{key}.n (or the --n-* override)",))
+        if d.streamed:  # memory bounded by the chunks and the sums, disk by the chunk store
+            est = sobol_streamed.streamed_preflight(study, d, ctx, execution, chunk_dir)
+        else:
+            est = estimate_run(ctx, rows, chunk_size=study.run.chunk_size, n_jobs=execution.n_jobs,
+                               store=chunk_dir is not None, label=f"sampling.{key}")
+            check_resources(est, results_root=None if chunk_dir is None else Path(chunk_dir).parent,
+                            hints=(f"lower sampling.{key}.n (or the --n-* override)",))
         total = est if total is None else total + est
     if total is not None and len(settings) > 1:  # every design's results are held until the summaries
         check_resources(total, results_root=None if chunk_dir is None else Path(chunk_dir).parent,
@@ -173,6 +189,12 @@ def _run_designs(study, designs, execution, chunk_dir, resume, fail_fast, say):
         ctx = RunContext(study.system, study.bindings(), study.f_hz, _reduction(study, key))
         say(f"{key}: {design.method}, {design.n_samples} model runs")
         t1 = time.perf_counter()
+        if _streamed(design):  # made, solved and summed chunk by chunk (study/sobol_streamed.py)
+            replicas = sobol_streamed.run_streamed_sobol(study, design.settings, ctx, execution, chunk_dir,
+                                                         resume, fail_fast, say)
+            designs[key], runs[key] = replicas[0]
+            timings[key] = time.perf_counter() - t1
+            continue
         runs[key] = _run(study, ctx, design, execution, fail_fast, say, chunk_dir, key, resume)
         if key == "sobol":
             replicas, adaptive = _run_sobol(study, study.designs["sobol"], design, runs[key], ctx, execution,
@@ -196,7 +218,9 @@ def _run(study, ctx, design, execution, fail_fast, say, chunk_dir=None, key=None
 def _summaries(study, designs, runs, nominal, adaptive, replicas=()):
     """Every summary table, keyed by its results file, and the statistics notes."""
     tables = summaries.nominal_tables(study, nominal)
-    sample_tables, design_frames = summaries.design_tables(study, designs, runs)
+    held = [k for k, d in designs.items() if not _streamed(d)]  # a streamed design has no per-sample tables
+    sample_tables, design_frames = summaries.design_tables(study, {k: designs[k] for k in held},
+                                                           {k: runs[k] for k in held})
     tables.update(design_frames)
     tables.update(sample_tables)
     tables["provenance"] = summaries.provenance_table(study)
@@ -209,8 +233,11 @@ def _summaries(study, designs, runs, nominal, adaptive, replicas=()):
         tables.update(mc)
         notes += extras["notes"]
     if "sobol" in runs:
-        sob, note = summaries.sobol_tables(study, designs["sobol"], runs["sobol"], _bands(study)[1],
-                                           replicates=[r for _, r in replicas[1:]])
+        tables_of = sobol_streamed.streamed_sobol_tables if _streamed(designs["sobol"]) else summaries.sobol_tables
+        sob, note = tables_of(study, designs["sobol"], runs["sobol"], _bands(study)[1],
+                              replicates=[r for _, r in replicas[1:]])
+        if "failures" in sob and "failures" in tables:
+            sob["failures"] = pd.concat([tables["failures"], sob["failures"]], ignore_index=True)
         tables.update(sob)
         notes.append(note)
         if adaptive is not None:
@@ -343,6 +370,11 @@ def _manifest(study, designs, runs, notes, replicas=()) -> dict:
         "notes": list(notes),
         "provenance": [r.as_dict() for r in study.provenance],
     }
+    for k, d in designs.items():
+        if _streamed(d):  # made and summed chunk by chunk: no per-sample tables
+            out["designs"][k].update({"streamed": True, "blocks_per_chunk": int(d.blocks_per_chunk),
+                                      "chunk_rows": d.chunk_rows,
+                                      "not_written": [f"{t}.csv" for t in sobol_streamed.NOT_WRITTEN]})
     if len(replicas) > 1:  # the randomized-QMC replicates of the Sobol' design (not written as samples)
         out["designs"]["sobol"].update({
             "replicates": len(replicas), "rows_all_replicates": int(sum(d.n_samples for d, _ in replicas)),
