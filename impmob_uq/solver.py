@@ -842,7 +842,7 @@ _ADAPTIVE_SLICE = 4096  # samples x frequencies per solve of adaptive_frequency_
 
 def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: float, *,
                             tolerance: float | None = None, band_fraction: int = 3, samples: CoupledSystem | None = None,
-                            **options):
+                            check_samples: CoupledSystem | None = None, **options):
     """Analysis grid placed where the coupled response of ``system`` needs points (issue 15 item 3).
 
     :func:`~impmob_uq.physics.grid.adaptive_grid` on the PSDs of every output channel of
@@ -852,13 +852,15 @@ def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: fl
     of the reference response, or log; the edges of the ``1/band_fraction``-octave bands on the
     grid) on which every channel's rms of the nominal and of every sample is within
     ``tolerance`` (relative; default 1e-3) of its value on a fine reference grid. The band mean
-    squares' error is estimated (bound only with ``band_tolerance``). ``options`` go to
+    squares' error is estimated (bound only with ``band_tolerance``). The batched system
+    ``check_samples`` (other samples) is held out: its rms errors on the chosen grid are reported
+    (``check_rms_errors``, an out-of-sample estimate), not bound. ``options`` go to
     ``adaptive_grid`` (``reference_points``, ``max_points``, ``band_floor``, ``band_tolerance``,
     ``placement``, ``base_step``, ``smooth_width``).
 
     Returns :class:`~impmob_uq.physics.grid.AdaptiveGrid` (``f_hz``, ``rms_error``,
     ``band_error``, ``converged``; per pilot row, the nominal first: ``row_rms_errors``,
-    ``row_band_errors``).
+    ``row_band_errors``; ``check_rms_errors``).
     """
     from .physics.grid import DEFAULT_TOLERANCE, adaptive_grid
     from .physics.spectral import octave_bands
@@ -875,4 +877,5 @@ def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: fl
         p = one(system, f)[None]
         return p if samples is None else np.concatenate([p, one(samples, f).reshape((-1,) + p.shape[1:])])
 
-    return adaptive_grid(psd_of, f_min_hz, f_max_hz, tolerance=tol, band_edges_hz=bands, **options)
+    check_of = None if check_samples is None else (lambda f: one(check_samples, f))
+    return adaptive_grid(psd_of, f_min_hz, f_max_hz, tolerance=tol, band_edges_hz=bands, check_of=check_of, **options)
