@@ -94,9 +94,9 @@ def _solve(system, f):
                           axis=-2)
 
 
-def _check_estimates(system, fr, samples):
-    """Every pilot row's estimate (rms, bands) against the fine grid."""
-    g = adaptive_frequency_grid(system, fr.min_hz, fr.max_hz, samples=samples)
+def _check_estimates(system, fr, samples, check):
+    """Every pilot row's estimate (rms, bands) and every check row's rms error against the fine grid."""
+    g = adaptive_frequency_grid(system, fr.min_hz, fr.max_hz, samples=samples, check_samples=check)
     assert g.converged and g.rms_error <= 1e-3
     fine = np.geomspace(fr.min_hz, fr.max_hz, FINE)
     bands = octave_bands(fr.min_hz, fr.max_hz, 3)
@@ -110,6 +110,10 @@ def _check_estimates(system, fr, samples):
     ms = np.trapezoid(pf, fine, axis=-2)[:, None]
     be = np.max(np.abs(got_b - ref_b) / np.maximum(ref_b, 1e-2 * ms), axis=(1, 2))
     np.testing.assert_allclose(be, g.row_band_errors, rtol=0, atol=1e-4)
+    # the held-out rows: their reported errors are their errors against the fine grid
+    ec = np.max(np.abs(rms(g.f_hz, _solve(check, g.f_hz), axis=-2) / rms(fine, _solve(check, fine), axis=-2) - 1),
+                axis=-1)
+    np.testing.assert_allclose(ec, g.check_rms_errors, rtol=0, atol=2e-6)
     return g
 
 
@@ -117,9 +121,9 @@ def _check_estimates(system, fr, samples):
                                   pytest.param("metop_panel_equipment", marks=pytest.mark.slow)])
 def test_shipped_studies_estimates_are_the_errors_against_a_fine_grid(name):
     study = load_study(STUDIES / f"{name}.toml")
-    pilot = study.frequency.pilot(study.system, study.space, study.parameter_targets)
-    g = _check_estimates(study.system, study.frequency, pilot)
-    assert g.n_rows == 17  # the nominal and 16 pilot samples
+    args = study.system, study.space, study.parameter_targets
+    g = _check_estimates(study.system, study.frequency, study.frequency.pilot(*args), study.frequency.check(*args))
+    assert g.n_rows == 17 and g.check_rms_errors.size == 16  # the nominal and 16 pilot samples; 16 held out
 
 
 def _quick_text(frequency_lines):
@@ -133,21 +137,24 @@ def test_study_keys_of_an_adaptive_grid():
     fixed = load_study(STUDIES / "quick.toml")
     fr = fixed.frequency
     lines = f"min_hz = {fr.min_hz}\nmax_hz = {fr.max_hz}\npoints = 1000\n"
-    study = load_study(_quick_text(lines + 'spacing = "adaptive"\ntolerance = 1e-3\npilot_samples = 4\n'),
-                       base_dir=STUDIES)
+    study = load_study(_quick_text(lines + 'spacing = "adaptive"\ntolerance = 1e-3\npilot_samples = 4\n'
+                                           'check_samples = 3\n'), base_dir=STUDIES)
     g = study.frequency.result
     assert study.frequency.spacing == "adaptive" and np.array_equal(study.f_hz, g.f_hz)
-    assert g.n_rows == 5 and g.converged and study.f_hz.size < 1000
+    assert g.n_rows == 5 and g.converged and study.f_hz.size < 1000 and g.check_rms_errors.size == 3
     # the same grid from the settings' own method, and the note that records it
     again = study.frequency.adaptive(fixed.system, fixed.space, fixed.parameter_targets)
     assert np.array_equal(again.f_hz, g.f_hz)
     note = [n for n in study.notes if n.startswith("frequency: adaptive grid")]
     assert len(note) == 1 and f"{g.f_hz.size} points" in note[0] and f"{g.rms_error:.1e}" in note[0]
+    assert f"3 held-out samples: largest rms error {g.check_rms_error:.1e}" in note[0]
     # no pilot: the nominal alone
-    nominal = load_study(_quick_text(lines + 'spacing = "adaptive"\npilot_samples = 0\nplacement = "log"\n'),
-                         base_dir=STUDIES)
+    nominal = load_study(_quick_text(lines + 'spacing = "adaptive"\npilot_samples = 0\ncheck_samples = 0\n'
+                                             'placement = "log"\n'), base_dir=STUDIES)
     assert nominal.frequency.result.n_rows == 1 and nominal.frequency.result.placement == "log"
-    for key in ("tolerance = 1e-3", "pilot_samples = 4", 'placement = "log"', "band_tolerance = 0.1"):
+    assert nominal.frequency.result.check_rms_errors.size == 0
+    for key in ("tolerance = 1e-3", "pilot_samples = 4", "check_samples = 4", 'placement = "log"',
+                "band_tolerance = 0.1"):
         with pytest.raises(Exception, match=key.split(" ")[0]):
             load_study(_quick_text(lines + f'spacing = "log"\n{key}\n'), base_dir=STUDIES)
     with pytest.raises(Exception, match="placement"):

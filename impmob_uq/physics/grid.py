@@ -35,8 +35,10 @@ with end terms ``h**2/12 (g'(b) - g'(a))`` that are large when a peak sits on an
 band tolerance needed 2-3 x the points the rms needs. Their error is measured (with
 :func:`~impmob_uq.physics.spectral.band_mean_square`, as the study computes them) and reported.
 
-The estimate holds for the pilot rows; a sample whose peaks are sharper than, or away from, the
-pilot's can be off by more (``benchmarks/bench_adaptive_grid.py`` measures held-out samples).
+The estimate holds for the pilot rows, which placed the points and chose their number; a sample
+whose peaks are sharper than, or away from, the pilot's can be off by more. Held-out check rows
+(``check_of``), used for nothing else, give an out-of-sample estimate (``check_rms_errors``);
+``benchmarks/bench_adaptive_grid.py`` compares both with more held-out samples.
 Pure numerics: the response comes from a callable, so the physics layer needs no solver
 (:func:`impmob_uq.solver.adaptive_frequency_grid` wires it).
 """
@@ -95,6 +97,10 @@ class AdaptiveGrid:
         ``"peaks"`` or ``"log"``.
     n_peaks : int
         Peaks (over rows and channels) that set the density of ``"peaks"``.
+    check_rms_errors : (H,) ndarray
+        rms error (largest over channels, against the reference grid) of each held-out check
+        row (``check_of``): rows that neither placed the points nor chose their number, so their
+        errors are an out-of-sample estimate for the samples of a design; empty without them.
     """
 
     f_hz: np.ndarray
@@ -106,11 +112,17 @@ class AdaptiveGrid:
     reference_points: int = REFERENCE_POINTS
     placement: str = DEFAULT_PLACEMENT
     n_peaks: int = 0
+    check_rms_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n_rows(self) -> int:
         """Pilot rows the estimate holds for."""
         return int(self.row_rms_errors.size)
+
+    @property
+    def check_rms_error(self) -> float:
+        """Largest rms error of the held-out check rows (nan without them)."""
+        return float(self.check_rms_errors.max()) if self.check_rms_errors.size else float("nan")
 
 
 def _as_batch(psd, n_f):
@@ -219,7 +231,7 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
                   band_edges_hz=None, reference_points: int = REFERENCE_POINTS, max_points: int | None = None,
                   band_floor: float = BAND_FLOOR, band_tolerance: float | None = DEFAULT_BAND_TOLERANCE,
                   placement: str = DEFAULT_PLACEMENT, base_step: float = BASE_STEP,
-                  smooth_width: float = SMOOTH_WIDTH) -> AdaptiveGrid:
+                  smooth_width: float = SMOOTH_WIDTH, check_of=None) -> AdaptiveGrid:
     """The smallest grid on [f_min_hz, f_max_hz] on which the trapezoid rms of every channel of
     every row of ``psd_of`` is within ``tolerance`` (relative) of its value on the reference
     grid; every band mean square within ``band_tolerance`` if that is given (module docstring).
@@ -247,6 +259,10 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         Density from the peaks of the reference response, or a log grid.
     base_step, smooth_width : float
         Floor density and smoothing of ``"peaks"`` (steps and widths in ln f).
+    check_of : callable or None
+        Like ``psd_of``, for held-out check rows (e.g. other samples): evaluated on the reference
+        grid and on the chosen grid only, their errors are reported (``check_rms_errors``), not
+        bound.
 
     Returns
     -------
@@ -307,8 +323,13 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
             band_tolerance is None or float(e[2].max(initial=0.0)) <= band_tolerance)
 
     def result(e, converged):
+        check = np.zeros(0)
+        if check_of is not None:
+            c_ref = np.einsum("bfc,f->bc", _as_batch(check_of(f_ref), f_ref.size), trapezoid_weights(f_ref))
+            c = np.einsum("bfc,f->bc", _as_batch(check_of(e[0]), e[0].size), trapezoid_weights(e[0]))
+            check = np.max(np.abs(np.sqrt(c / np.where(c_ref > 0, c_ref, np.inf)) - 1.0), axis=-1, initial=0.0)
         return AdaptiveGrid(e[0], float(e[1].max(initial=0.0)), float(e[2].max(initial=0.0)), converged, e[1], e[2],
-                            int(f_ref.size), placement, n_peaks)
+                            int(f_ref.size), placement, n_peaks, check)
 
     lo, hi = MIN_POINTS, n_max
     e_hi = errors(hi)

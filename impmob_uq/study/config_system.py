@@ -29,7 +29,8 @@ CARRIER_KINDS = ("file", "plate", "table") + FE_CARRIER_KINDS
 #: unit names: letters, digits, '_' and '-' (no dots: "unit:NAME.field" targets)
 UNIT_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
-_FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance", "band_tolerance", "pilot_samples", "placement")
+_FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance", "band_tolerance", "pilot_samples", "check_samples",
+              "placement")
 _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "length_x_m", "length_y_m",
                  "first_frequency_hz", "bending_stiffness_nm", "damping", "q", "damping_model",
                  "max_frequency_hz", "use_residual", "damped_residual", "stiffness_damping_beta_s", "n_terms",
@@ -54,7 +55,20 @@ GENERIC_SPECS = ("gevs_qualification", "gevs_acceptance")
 PILOT_SEED = 20150315
 #: default pilot samples of an adaptive grid (besides the nominal)
 PILOT_SAMPLES = 16
+#: default held-out check samples of an adaptive grid (seed PILOT_SEED + 1)
+CHECK_SAMPLES = 16
 PLACEMENTS = ("peaks", "log")
+
+
+def _draws(system, space, targets, k, seed):
+    """Batched system of ``k`` uniform draws of ``space`` (``targets``: name -> target), or None."""
+    if space is None or targets is None or int(k) == 0 or space.dimension == 0:
+        return None
+    from ..uq.apply import apply_samples, bind
+
+    bindings = bind(system, space.names, [targets[n] for n in space.names], [p.mode for p in space.parameters])
+    unit = np.random.default_rng(seed).random((int(k), space.dimension))
+    return apply_samples(system, bindings, space.transform(unit))[0]
 
 
 @dataclass(frozen=True)
@@ -75,6 +89,9 @@ class FrequencySettings:
     pilot_samples : int or None
         Adaptive grid: samples of the parameter space (uniform draws, seed :data:`PILOT_SEED`)
         whose responses must meet the tolerance besides the nominal's (default 16).
+    check_samples : int or None
+        Adaptive grid: other draws (seed ``PILOT_SEED + 1``), held out: their rms errors on the
+        chosen grid are reported, an out-of-sample estimate (default 16).
     placement : str or None
         Adaptive grid: ``"peaks"`` (default) or ``"log"`` (:mod:`impmob_uq.physics.grid`).
     result : AdaptiveGrid or None
@@ -89,20 +106,21 @@ class FrequencySettings:
     band_tolerance: float | None = None
     pilot_samples: int | None = None
     placement: str | None = None
+    check_samples: int | None = None
     result: object = field(default=None, compare=False, repr=False)
 
     def pilot(self, system, space=None, targets=None):
         """The pilot's batched system (:func:`impmob_uq.uq.apply.apply_samples` of
         ``pilot_samples`` uniform draws of ``space``), or None (no space, no parameters, or
         ``pilot_samples = 0``). ``targets``: parameter name -> target string."""
-        k = PILOT_SAMPLES if self.pilot_samples is None else int(self.pilot_samples)
-        if space is None or targets is None or k == 0 or space.dimension == 0:
-            return None
-        from ..uq.apply import apply_samples, bind
+        return _draws(system, space, targets, PILOT_SAMPLES if self.pilot_samples is None else self.pilot_samples,
+                      PILOT_SEED)
 
-        bindings = bind(system, space.names, [targets[n] for n in space.names], [p.mode for p in space.parameters])
-        unit = np.random.default_rng(PILOT_SEED).random((k, space.dimension))
-        return apply_samples(system, bindings, space.transform(unit))[0]
+    def check(self, system, space=None, targets=None):
+        """The held-out check samples' batched system (``check_samples`` uniform draws, seed
+        ``PILOT_SEED + 1``), or None."""
+        return _draws(system, space, targets, CHECK_SAMPLES if self.check_samples is None else self.check_samples,
+                      PILOT_SEED + 1)
 
     def adaptive(self, system, space=None, targets=None):
         """The adaptive grid (:func:`impmob_uq.solver.adaptive_frequency_grid`) of the nominal
@@ -113,7 +131,8 @@ class FrequencySettings:
         from ..solver import adaptive_frequency_grid
 
         g = adaptive_frequency_grid(system, self.min_hz, self.max_hz, tolerance=self.tolerance,
-                                    samples=self.pilot(system, space, targets), max_points=self.points,
+                                    samples=self.pilot(system, space, targets),
+                                    check_samples=self.check(system, space, targets), max_points=self.points,
                                     reference_points=max(12000, 4 * self.points), band_tolerance=self.band_tolerance,
                                     placement=self.placement or "peaks")
         if not g.converged:
@@ -137,12 +156,15 @@ class FrequencySettings:
         pilot = (f"the nominal and {k} pilot samples (a sample of the design exceeds their largest error with "
                  f"probability about 1/{k + 1})") if k else "the nominal"
         bound = "bound" if self.band_tolerance is not None else "estimated, not bound"
+        held = "" if not g.check_rms_errors.size else (
+            f"; {g.check_rms_errors.size} held-out samples: largest rms error {g.check_rms_error:.1e}, "
+            f"{int(np.sum(g.check_rms_errors > g.rms_error))} above the pilot's")
         return (f"frequency: adaptive grid of {g.f_hz.size} points ({g.placement}; at most {self.points}) "
                 f"{'meets' if g.converged else 'MISSES'} the rms tolerance "
                 f"{self.tolerance if self.tolerance is not None else 1e-3:g}: largest rms error {g.rms_error:.1e} "
                 f"over the output channels of {pilot}, against a {g.reference_points}-point reference grid; "
                 f"third-octave band mean squares within {g.band_error:.1e} (of the larger of the band and 1 % of "
-                f"the channel's total; {bound})")
+                f"the channel's total; {bound}){held}")
 
     def grid(self, system, space=None, targets=None) -> np.ndarray:
         """The grid [Hz] for ``system``: :attr:`f_hz`, or the adaptive grid (the resolved one, else
@@ -223,9 +245,10 @@ def read_frequency(root: Table) -> FrequencySettings | None:
     tol = t.number("tolerance", None, gt=0, lt=0.5)
     band_tol = t.number("band_tolerance", None, gt=0, lt=1)
     pilot = t.integer("pilot_samples", None, ge=0, le=1000)
+    check = t.integer("check_samples", None, ge=0, le=1000)
     placement = t.string("placement", None, choices=PLACEMENTS)
     for key, value in (("tolerance", tol), ("band_tolerance", band_tol), ("pilot_samples", pilot),
-                       ("placement", placement)):
+                       ("check_samples", check), ("placement", placement)):
         if value is not None and spacing != "adaptive":
             t.add(key, f"{value!r} is for spacing = 'adaptive' only; spacing is {spacing!r}")
     if fmin is not None and fmax is not None and fmin >= fmax:
@@ -233,7 +256,7 @@ def read_frequency(root: Table) -> FrequencySettings | None:
         return None
     if None in (fmin, fmax, n, spacing):
         return None
-    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement)
+    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement, check)
 
 
 # --------------------------------------------------------------------------- units
