@@ -25,7 +25,7 @@ import pytest
 
 pytest.importorskip("pyNastran")
 
-from impmob_uq.study.config import StudyError, load_study  # noqa: E402
+from impmob_uq.study.config import StudyError, load_study
 
 needs_ccx = pytest.mark.skipif(shutil.which("ccx") is None, reason="CalculiX ccx not installed")
 BUS = Path(__file__).resolve().parents[1] / "studies" / "bus_bdf"

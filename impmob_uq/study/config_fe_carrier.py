@@ -300,8 +300,9 @@ def _conm2_plan(t: Table, conv, dm, deck_name: str, points, paths, anchors, unit
         new_paths.append(t.key("conm2"))
         specs.append({"name": name, "point": name, "mass_kg": m, "cg_m": cg, "inertia_kg_m2": inertia,
                       "reference_m": pos, "dofs": dofs})
-        c2.provenance.append((name, f"CONM2 {[r[0] for r in rows] if len(rows) > 1 else first} of {deck_name}: "
-                                    f"{m:.6g} kg at GRID {grid}, rigid on {list(dofs)}"))
+        eids_text = [r[0] for r in rows] if len(rows) > 1 else first
+        c2.provenance.append((name, (f"CONM2 {eids_text} of {deck_name}: {m:.6g} kg at GRID {grid}, rigid on "
+                                     f"{list(dofs)}")))
     # a [[carrier.interface]] point on a CONM2 grid, or a name given twice
     grids = {p.node: p.name for p in new_points}
     for p, path in zip(points, paths):
@@ -321,8 +322,9 @@ def _conm2_plan(t: Table, conv, dm, deck_name: str, points, paths, anchors, unit
         ok = False
     if not ok:
         return None
+    rigid_points = new_points[len(new_points) - len(specs):]
     c2.summary = {"rigid": [{"unit": sp["name"], "grid": int(p.node), "mass_kg": float(sp["mass_kg"]),
-                             "dofs": list(sp["dofs"])} for sp, p in zip(specs, new_points[-len(specs):] if specs else [])],
+                             "dofs": list(sp["dofs"])} for sp, p in zip(specs, rigid_points)],
                   "anchors": {u: {"eid": v["eid"], "grid": v["grid"], "mass_kg": v["mass_kg"]}
                               for u, v in c2.anchors.items()}}
     return new_points, new_paths, c2, specs
@@ -552,7 +554,13 @@ def build_study_carrier(study, *, out=None, rebuild: bool = False):
     """
     from ..io.carrier_file import read_carrier, write_carrier
     from .config import StudyError
-    from .config_system import _CARRIER_KEYS, _UNIT_KEYS, _read_unit, read_frequency, unit_anchors
+    from .config_system import (
+        _CARRIER_KEYS,
+        _UNIT_KEYS,
+        _read_unit,
+        read_frequency,
+        unit_anchors,
+    )
 
     path = Path(study)
     if not path.is_file():

@@ -27,8 +27,12 @@ import numpy as np
 
 from ..equipment.rigid import RIGID_DOFS
 from ..errors import InputError
-
-from .config_measured import MEASURED_UNIT_KEYS, UnitBuilder, read_craig_bampton_unit, read_measured_unit
+from .config_measured import (
+    MEASURED_UNIT_KEYS,
+    UnitBuilder,
+    read_craig_bampton_unit,
+    read_measured_unit,
+)
 
 #: keys of an effective-mass-table unit beyond those of a "modes" unit
 EFFECTIVE_MASS_KEYS: tuple[str, ...] = ("dofs", "point", "mass_kg", "cg_m", "inertia_kg_m2", "rigid_mass_matrix",
@@ -127,7 +131,12 @@ def rigid_conm2_unit(name: str, point: str, mass_kg: float, cg_m, inertia_kg_m2,
         A mass <= 0, an inertia that is no body's (``check_inertia``).
     """
     from ..equipment.effective_mass import EffectiveMassUnit, effective_mass_unit
-    from ..equipment.rigid import RigidBody, check_inertia, dof_indices, rigid_mass_matrix
+    from ..equipment.rigid import (
+        RigidBody,
+        check_inertia,
+        dof_indices,
+        rigid_mass_matrix,
+    )
 
     if not np.isfinite(mass_kg) or mass_kg <= 0:
         raise InputError(f"unit {name!r}: CONM2 mass {mass_kg!r} kg; expected a mass > 0 kg")
