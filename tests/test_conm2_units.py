@@ -474,3 +474,23 @@ force_limits = true
     report = (folder / "report.md").read_text()
     for u in ("PM", "CONM2_1002", "CONM2_1003"):
         assert f"### {u}" in report
+
+
+@needs_ccx
+def test_a_unit_on_feet_replaces_its_conm2(plate_dir):
+    """A unit on three feet (the [[carrier.interface]] grids 36, 39 and 75) naming CONM2 1002: the
+    CONM2 is neither a rigid unit nor a point (its grid 2000 is not in the carrier), the unit's
+    mass is checked against it (equal: no note), a note says the CONM2 is replaced; the two other
+    CONM2s are rigid units."""
+    feet = "\n".join(f'[[carrier.interface]]\nname = "BOX.{n}"\nnode = {g}\ndofs = ["x", "y", "z"]'
+                     for n, g in (("f1", _nid(7, 2)), ("f2", _nid(10, 2)), ("f3", _nid(10, 5))))
+    unit = _BOX.split("[[units]]\nname = \"PM\"")[0].format(ref="reference_m = [0.425, 0.175, 0.0]",
+                                                          anchor="conm2 = 1002")
+    unit += "".join(f'[[units.feet]]\nname = "{n}"\nposition_m = [{x}, {y}, 0.0]\n'
+                    for n, x, y in (("f1", 0.35, 0.1), ("f2", 0.5, 0.1), ("f3", 0.5, 0.25)))
+    s = load_study(_study(_plate(plate_dir / "feet"), carrier=feet, units=unit))
+    assert [u.name for u in s.system.units] == ["BOX", "CONM2_1001", "CONM2_1003"]
+    assert not any(d.startswith("CONM2_1002") for d in s.system.carrier.dof_labels)
+    assert s.system.units[0].interface_dofs[:3] == ("BOX.f1.x", "BOX.f1.y", "BOX.f1.z")
+    assert any(n.startswith("units.BOX: a unit on several points; CONM2 1002 (GRID 2000) is left out") for n in s.notes)
+    assert not any(n.startswith("units.BOX: mass") for n in s.notes)
