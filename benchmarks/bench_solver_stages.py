@@ -2,10 +2,12 @@
 
 The MetOp-size case of bench_solver.py (1 + 21 carrier modes, 8 units / 13 modes, 1200
 frequencies, 16 outputs: interface acceleration and force of each unit, PSD and rms), 64
-samples per call, one BLAS thread. The symmetric kernel is run to the end of each stage
-(``fused_transfer_functions(..., stop_after=k)``), min of repeats, interleaved so that the load
-of a shared machine hits every stage alike; the difference between consecutive stops is the
-stage's cost. Also printed, in the same run: the whole solve() and the rms (the trapezoid weights
+samples per call, one BLAS thread. The symmetric kernel (frequency blocks of
+``fused.FREQ_BLOCK``, real and imaginary rows vectorized over the block) is run to the end of
+each stage (``fused_transfer_functions(..., stop_after=k)``; stage 0 is the Python argument
+packing and the compiled call alone), min of repeats, interleaved so that the load of a shared
+machine hits every stage alike; the difference between consecutive stops is the stage's cost.
+The load average is printed: on a loaded machine the figures are upper bounds. Also printed, in the same run: the whole solve() and the rms (the trapezoid weights
 product of the runner), and the pure-numpy path. Run:  python benchmarks/bench_solver_stages.py
 """
 
@@ -14,16 +16,16 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import time  # noqa: E402
+import time
 
-import numpy as np  # noqa: E402
-from bench_solver import batched_system  # noqa: E402
+import numpy as np
+from bench_solver import batched_system
 
-import impmob_uq.solver as sv  # noqa: E402
-from impmob_uq.paper_data import metop_like_system  # noqa: E402
-from impmob_uq.physics.spectral import trapezoid_weights  # noqa: E402
+import impmob_uq.solver as sv
+from impmob_uq.paper_data import metop_like_system
+from impmob_uq.physics.spectral import trapezoid_weights
 
-STAGES = ((1, "setup + carrier receptances (Eq. 13)"), (2, "modal sums, one BLAS product"),
+STAGES = ((0, "setup: argument packing, compiled call"), (1, "carrier receptances (Eq. 13)"), (2, "modal sums, one BLAS product"),
           (3, "accelerance A_c and free acceleration A0 (Eqs. 18-22)"), (4, "unit apparent masses (Eq. 16)"),
           (5, "symmetric elimination (Eq. 25)"), (6, "back substitution"), (99, "PSD outputs (Eqs. 29-30)"))
 
@@ -32,12 +34,12 @@ def main(n_samples=64, repeat=12):
     if not sv.HAVE_FUSED:
         print("numba not installed: no compiled kernel to split")
         return None
-    from impmob_uq.physics.fused import PsdRequest
+    from impmob_uq.physics.fused import FREQ_BLOCK, PsdRequest
 
     system = metop_like_system()
     f = np.geomspace(20.0, 2000.0, 1200)
     sb = batched_system(system, n_samples)
-    kw = dict(include_free=False, include_modal=False, check_truncation=False)
+    kw = {"include_free": False, "include_modal": False, "check_truncation": False}
     sv.solve(batched_system(system, 2), f, **kw)  # JIT warm-up
     omega = 2 * np.pi * f
     car, exc = sb.carrier, sb.excitation
@@ -64,7 +66,9 @@ def main(n_samples=64, repeat=12):
             best["numpy"] = min(best["numpy"], time.perf_counter() - t)
     ms = {k: v / n_samples * 1e3 for k, v in best.items()}
     err = float(np.max(np.abs(psd_np - psd) / np.max(np.abs(psd), axis=1, keepdims=True)))
-    print(f"MetOp-size case, {n_samples} samples per call, ms per sample (min of {repeat})")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"MetOp-size case, {n_samples} samples per call, ms per sample (min of {repeat}); "
+          f"frequency block {FREQ_BLOCK}; load average {load:.1f} on {os.cpu_count()} cores")
     prev = 0.0
     for k, name in STAGES:
         print(f"  {name:<55s} {ms[k] - prev:7.3f}  (cumulative {ms[k]:.3f})")

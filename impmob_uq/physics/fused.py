@@ -360,13 +360,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         pso = PsdOutputs(True, np.ascontiguousarray(psd_request.input_psd, float),
                          np.ascontiguousarray(psd_request.cols, np.int64),
                          np.ascontiguousarray(psd_request.cols_modal, np.int64), col_scale,
-                         np.empty((S, nf, col_scale.shape[0])))
-        # the kernel writes the requested columns only; the others are zero
-        written = np.zeros(col_scale.shape[0], bool)
-        written[pso.cols[pso.cols >= 0]] = True
-        written[pso.cols_modal[pso.cols_modal >= 0]] = True
-        if not written.all():
-            pso.psd[:, :, ~written] = 0.0
+                         np.empty((S, nf, col_scale.shape[0])))  # every column written (0 if not requested)
     else:
         pso = PsdOutputs(False, np.zeros((1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
                          np.zeros((1, 1, 1)))
@@ -443,7 +437,8 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     (|pivot| <= ``weak_ratio`` x largest |entry| of its row, or zero; |z| = |Re| + |Im|) is
     flagged in ``weak[s, f]``; the caller redoes it with the pivoted kernel. With
     ``psd_req.enabled`` the auto-PSDs of uncorrelated sources are written into ``psd_req.psd``
-    (only the requested columns) instead of the transfer functions into ``out``:
+    (every column: the requested ones computed, the others 0, through a channel-by-frequency
+    block buffer so that the stores are contiguous) instead of the transfer functions into ``out``:
     |H_U|^2 = |H_F|^2 / |M~|^2 and the unit modes' |T_n H_U|^2 = |T_n|^2 |H_U|^2.
 
     ``stop_after`` (0-6) ends each sample's work after that stage (0 nothing, 1 receptances,
@@ -497,6 +492,12 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     fci = np.empty(nb)
     acc = np.empty(nb)
     acc2 = np.empty(nb)
+    n_ch = psd_out.shape[2]
+    ob = np.zeros((n_ch if psd_mode else 1, nb))  # a block of PSD columns; unrequested ones stay 0
+    sin_t = np.empty((n_src, n_f))  # source PSDs, frequency contiguous
+    for j in range(n_src):
+        for fi in range(n_f):
+            sin_t[j, fi] = s_in[fi, j] if psd_mode else 0.0
     for s in range(n_s):
         if stop_after == 0:
             continue
@@ -693,7 +694,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                     for j in range(n_src):
                         d_r = xr[i * n_src + j]
                         d_i = xi[i * n_src + j]
-                        sj = s_in[f0:f0 + m, j]
+                        sj = sin_t[j, f0:f0 + m]
                         for q in range(m):
                             acc[q] += (d_r[q] * d_r[q] + d_i[q] * d_i[q]) * sj[q]
                     ca = cols[0, i]
@@ -702,12 +703,14 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                     mv = minv[i]
                     if cf >= 0:
                         sc = col_scale[cf]
+                        o = ob[cf]
                         for q in range(m):
-                            psd_out[s, f0 + q, cf] = acc[q] * sc
+                            o[q] = acc[q] * sc
                     if ca >= 0:
                         sc = col_scale[ca]
+                        o = ob[ca]
                         for q in range(m):
-                            psd_out[s, f0 + q, ca] = acc[q] * mv[q] * sc
+                            o[q] = acc[q] * mv[q] * sc
                     if want_modal:
                         for mm in range(mptr[b], mptr[b + 1]):
                             cm = cols_modal[mm]
@@ -715,9 +718,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                                 sc = col_scale[cm]
                                 t_r = tr[mm]
                                 t_i = ti[mm]
+                                o = ob[cm]
                                 for q in range(m):
-                                    psd_out[s, f0 + q, cm] = ((t_r[q] * t_r[q] + t_i[q] * t_i[q])
-                                                              * (acc[q] * mv[q])) * sc
+                                    o[q] = ((t_r[q] * t_r[q] + t_i[q] * t_i[q]) * (acc[q] * mv[q])) * sc
                     if c0 >= 0:
                         for q in range(m):
                             acc2[q] = 0.0
@@ -725,14 +728,18 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                             r0 = rr[i, j]
                             src_r = mod[n_tri + i * n_src + j, f0:f0 + m]
                             src_i = mod[n_tri + i * n_src + j, n_f + f0:n_f + f0 + m]
-                            sj = s_in[f0:f0 + m, j]
+                            sj = sin_t[j, f0:f0 + m]
                             for q in range(m):
                                 a = r0 + w2[q] * src_r[q]
                                 bb = w2[q] * src_i[q]
                                 acc2[q] += (a * a + bb * bb) * sj[q]
                         sc = col_scale[c0]
+                        o = ob[c0]
                         for q in range(m):
-                            psd_out[s, f0 + q, c0] = acc2[q] * sc
+                            o[q] = acc2[q] * sc
+                for q in range(m):  # the block's rows of the (frequency, channel) output
+                    for c in range(n_ch):
+                        psd_out[s, f0 + q, c] = ob[c, q]
                 continue
             # complex transfer functions
             for i in range(p):
