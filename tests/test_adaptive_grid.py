@@ -37,7 +37,7 @@ def exact_rms(f0, zeta):
     return np.sqrt(quad(sdof, 20.0, 2000.0, args=(f0, zeta), points=[f0], limit=500, epsabs=0, epsrel=1e-12)[0])
 
 
-@pytest.mark.parametrize("placement", ["peaks", "log"])
+@pytest.mark.parametrize("placement", ["auto", "peaks", "log"])
 def test_single_resonances_against_quad(placement):
     # the estimate is the error against the 12000-point reference grid, whose own error is the
     # h^2/6 bias of the trapezoid rule in f on a log grid (h = 3.8e-4: 2.4e-8 on the mean square,
@@ -53,9 +53,12 @@ def test_single_resonances_against_quad(placement):
 def test_peaks_placement_needs_fewer_points_than_a_log_grid():
     # two isolated peaks take 2 x 8 half-widths of 1-2 % out of two decades: the density of
     # "peaks" is high only there. Measured: 257 points against 645 for the log family.
-    peaks = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4)
+    peaks = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4, placement="peaks")
     log = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4, placement="log")
     assert peaks.f_hz.size < 0.5 * log.f_hz.size
+    # "auto" searches both and keeps the smaller
+    auto = adaptive_grid(two_peaks, 20.0, 2000.0, tolerance=1e-4)
+    assert auto.placement == "peaks" and np.array_equal(auto.f_hz, peaks.f_hz)
 
 
 def test_band_edges_are_grid_points_and_the_band_error_is_measured():

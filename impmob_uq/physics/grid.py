@@ -24,6 +24,8 @@ The rms and band mean squares of computed spectra are trapezoid integrals on the
   rounded per band (a step change of a few % at an edge).
 * **Placement "log"**: a log grid of n points (no inserted edges: an edge inserted between two
   log points is a local step change; on the main study it tripled the rms error of samples).
+  **"auto"** (the default) searches both on the same reference and keeps the smaller grid:
+  "peaks" wins where the peaks are isolated, a log grid can where they fill the range.
 * **The number of points is found against measured errors**: bisection on n (the density
   scaled), the smallest n on which every channel's rms of every pilot row is within
   ``tolerance`` of its value on the fine reference grid (and, only when asked, every band mean
@@ -69,8 +71,8 @@ BASE_STEP = 0.05
 PEAK_HALF_WIDTHS = 4.0
 #: each peak's density is spread over +- this in ln f, then smoothed
 SMOOTH_WIDTH = 0.1
-PLACEMENTS = ("peaks", "log")
-DEFAULT_PLACEMENT = "peaks"
+PLACEMENTS = ("auto", "peaks", "log")
+DEFAULT_PLACEMENT = "auto"
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,7 @@ class AdaptiveGrid:
     reference_points : int
         Points of the reference grid.
     placement : str
-        ``"peaks"`` or ``"log"``.
+        ``"peaks"`` or ``"log"`` (for ``"auto"``: the one chosen).
     n_peaks : int
         Peaks (over rows and channels) that set the density of ``"peaks"``.
     check_rms_errors : (H,) ndarray
@@ -255,8 +257,9 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
     band_tolerance : float or None
         Tolerance on the band mean squares, relative to max(band, ``band_floor`` x total); None:
         estimated, not bound.
-    placement : {"peaks", "log"}
-        Density from the peaks of the reference response, or a log grid.
+    placement : {"auto", "peaks", "log"}
+        Density from the peaks of the reference response, a log grid, or (``"auto"``) the
+        smaller of the two passing grids (both measured on the same reference).
     base_step, smooth_width : float
         Floor density and smoothing of ``"peaks"`` (steps and widths in ln f).
     check_of : callable or None
@@ -298,19 +301,17 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
     base = None if base is None else np.where(base > 0, base, np.inf)
 
     n_peaks = 0
-    if placement == "peaks":
+    makers = {}
+    if placement in ("peaks", "auto"):
         rho, n_peaks = peak_density(f_ref, p_ref, ms_ref, tolerance, base_step=base_step, smooth_width=smooth_width)
         u_ref = np.log(f_ref)
         cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(u_ref))])
         brk = _breaks(fmin, fmax, edges)
+        makers["peaks"] = lambda n: _placed_grid(u_ref, cum, n, brk)
+    if placement in ("log", "auto"):
+        makers["log"] = lambda n: np.geomspace(fmin, fmax, int(n))
 
-        def make(n):
-            return _placed_grid(u_ref, cum, n, brk)
-    else:
-        def make(n):
-            return np.geomspace(fmin, fmax, int(n))
-
-    def errors(n):
+    def errors(make, n):
         f = make(n)
         ms, band = _mean_squares(f, _as_batch(psd_of(f), f.size), edges)
         rows = np.max(np.abs(np.sqrt(ms / scale) - 1.0), axis=-1, initial=0.0)
@@ -322,27 +323,34 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         return float(e[1].max(initial=0.0)) <= tolerance and (
             band_tolerance is None or float(e[2].max(initial=0.0)) <= band_tolerance)
 
-    def result(e, converged):
-        check = np.zeros(0)
-        if check_of is not None:
-            c_ref = np.einsum("bfc,f->bc", _as_batch(check_of(f_ref), f_ref.size), trapezoid_weights(f_ref))
-            c = np.einsum("bfc,f->bc", _as_batch(check_of(e[0]), e[0].size), trapezoid_weights(e[0]))
-            check = np.max(np.abs(np.sqrt(c / np.where(c_ref > 0, c_ref, np.inf)) - 1.0), axis=-1, initial=0.0)
-        return AdaptiveGrid(e[0], float(e[1].max(initial=0.0)), float(e[2].max(initial=0.0)), converged, e[1], e[2],
-                            int(f_ref.size), placement, n_peaks, check)
+    def search(make):
+        """(errors of the smallest passing n, converged): bisection on n (the error falls with
+        n, up to the phases of the peaks)."""
+        lo, hi = MIN_POINTS, n_max
+        e_hi = errors(make, hi)
+        if not ok(e_hi):
+            return e_hi, False
+        e_lo = errors(make, lo)
+        if ok(e_lo):
+            return e_lo, True
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            e = errors(make, mid)
+            if ok(e):
+                hi, e_hi = mid, e
+            else:
+                lo = mid
+        return e_hi, True
 
-    lo, hi = MIN_POINTS, n_max
-    e_hi = errors(hi)
-    if not ok(e_hi):
-        return result(e_hi, False)
-    e_lo = errors(lo)
-    if ok(e_lo):
-        return result(e_lo, True)
-    while hi - lo > 1:  # smallest passing n (the error falls with n, up to the phases of the peaks)
-        mid = (lo + hi) // 2
-        e = errors(mid)
-        if ok(e):
-            hi, e_hi = mid, e
-        else:
-            lo = mid
-    return result(e_hi, True)
+    found = {name: search(make) for name, make in makers.items()}
+    # "auto": the smaller passing grid (the first, "peaks", on a tie); none passing: the smaller error
+    name = min(found, key=lambda k: (not found[k][1], found[k][0][0].size if found[k][1] else
+                                     float(found[k][0][1].max(initial=0.0))))
+    e, converged = found[name]
+    check = np.zeros(0)
+    if check_of is not None:
+        c_ref = np.einsum("bfc,f->bc", _as_batch(check_of(f_ref), f_ref.size), trapezoid_weights(f_ref))
+        c = np.einsum("bfc,f->bc", _as_batch(check_of(e[0]), e[0].size), trapezoid_weights(e[0]))
+        check = np.max(np.abs(np.sqrt(c / np.where(c_ref > 0, c_ref, np.inf)) - 1.0), axis=-1, initial=0.0)
+    return AdaptiveGrid(e[0], float(e[1].max(initial=0.0)), float(e[2].max(initial=0.0)), converged, e[1], e[2],
+                        int(f_ref.size), name, n_peaks if name == "peaks" else 0, check)

@@ -57,7 +57,7 @@ PILOT_SEED = 20150315
 PILOT_SAMPLES = 16
 #: default held-out check samples of an adaptive grid (seed PILOT_SEED + 1)
 CHECK_SAMPLES = 16
-PLACEMENTS = ("peaks", "log")
+PLACEMENTS = ("auto", "peaks", "log")
 
 
 def _draws(system, space, targets, k, seed):
@@ -93,7 +93,8 @@ class FrequencySettings:
         Adaptive grid: other draws (seed ``PILOT_SEED + 1``), held out: their rms errors on the
         chosen grid are reported, an out-of-sample estimate (default 16).
     placement : str or None
-        Adaptive grid: ``"peaks"`` (default) or ``"log"`` (:mod:`impmob_uq.physics.grid`).
+        Adaptive grid: ``"auto"`` (default: the smaller of the two), ``"peaks"`` or ``"log"``
+        (:mod:`impmob_uq.physics.grid`).
     result : AdaptiveGrid or None
         The adaptive grid once resolved (:meth:`resolved`).
     """
@@ -134,7 +135,7 @@ class FrequencySettings:
                                     samples=self.pilot(system, space, targets),
                                     check_samples=self.check(system, space, targets), max_points=self.points,
                                     reference_points=max(12000, 4 * self.points), band_tolerance=self.band_tolerance,
-                                    placement=self.placement or "peaks")
+                                    placement=self.placement or "auto")
         if not g.converged:
             warnings.warn(f"frequency: the adaptive grid of {g.f_hz.size} points (frequency.points) misses the "
                           f"tolerance (rms {g.rms_error:.1e}, bands {g.band_error:.1e}); raise frequency.points",
