@@ -39,10 +39,20 @@ PBAR(L) PBEAM(L)    RECT, ROD -> CIRC (diameters), TUBE -> PIPE, BOX -> BOX (che
                     scaled to the bar's mass per length (axial and torsional stiffness are
                     then those of that rectangle: a note says so). CalculiX expands beams to
                     bricks, so only these sections exist (general sections are static-only).
+                    Offsets WA/WB (OFFT G/B/O): the bar between the offset ends, each tied to
+                    its grid by a stiff massless B32R link (CalculiX's ``*RIGID BODY`` and
+                    ``*EQUATION`` leave beam rotations out); the offset bar's material is then
+                    E, nu = 0, G = E/(2(1+nu)) in its own axes (with nu > 0 the knots at the
+                    link ran 7.5 % stiff). Pin flags PA/PB holding 4, 5, 6: a coincident end
+                    node tied by ``*EQUATION`` on the kept translations (element axes); a
+                    release of some rotations only is refused. CBEAM SA/SB refused.
 CROD / CONROD       T3D2 with the area (torsion J ignored: trusses carry no torsion).
-CELAS1 / CELAS2     SPRING2 (SPRING1 when grounded), translational components only.
-CBUSH               one SPRING2/SPRING1 per non-zero K1..K3 when the element axes are the
-                    basic axes (up to order and sign); rotational K4..K6 refused.
+CELAS1 / CELAS2     SPRING2 (SPRING1 when grounded). Rotational components 4..6: on a grid of
+                    an RBE2 (CM with 1, 2, 3) only, as a SPRING on the rigid body's ROT NODE
+                    (its translations are the body's rotations); elsewhere refused (springs
+                    on rotations of beam and shell nodes do not act in CalculiX, measured).
+CBUSH               one SPRING2/SPRING1 per non-zero K1..K6 when the element axes are the
+                    basic axes (up to order and sign); K4..K6 as for CELAS.
 CONM2               a MASS element on the grid (no offset, no inertia); otherwise a rigid
                     cluster of six point masses with the same mass, centre of gravity and
                     inertia tensor, tied to the grid's rigid element (RBE2 -> the rigid
@@ -293,6 +303,25 @@ def _lines(keyword: str, rows, per_line: int = 8) -> list[str]:
     return out
 
 
+def _rref_rows(m: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """Rows of the reduced row echelon form of ``m`` (k, 3) with their pivot columns: each row
+    has 1 in its pivot column and 0 in the other rows' pivots (distinct eliminated DOFs)."""
+    a = np.array(m, float).reshape(-1, 3)
+    out, cols = [], []
+    for i in range(a.shape[0]):
+        row = a[i].copy()
+        for r, c in zip(out, cols):
+            row = row - row[c] * r
+        j = int(np.argmax(np.abs(row)))
+        if abs(row[j]) <= 1e-12:
+            continue
+        row = row / row[j]
+        out = [r - r[j] * row for r in out]
+        out.append(row)
+        cols.append(j)
+    return list(zip(out, cols))
+
+
 def _equation_lines(terms: list[tuple[int, int, float]]) -> list[str]:
     """``*EQUATION`` block for sum coef * u(node, dof) = 0 (first term is the eliminated DOF)."""
     out = [str(len(terms))]
@@ -333,6 +362,7 @@ class _Converter:
         self.rbe2_ref_rot: dict[int, int] = {}
         self._elsets: set[str] = set()
         self.pattern_nodes: set[int] = set()
+        self.rbe2_rot: dict[int, int] = {}  # RBE2 eid -> its rotation node, made early for a rotational spring
         self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
         self.orientations: dict[tuple, str] = {}  # (a, b) -> name
         self.struct_eids: list[int] = []  # shells, bars, rods: the ESTRUCT element set
@@ -580,15 +610,18 @@ class _Converter:
         if mat is None:
             raise InputError(f"material {mid}: referenced but not defined")
         base = lam.ply_material(mat, self.us.stress_pa, self.mass_unit / self.L**3)
-        ply = base.with_density(base.rho + extra_rho)
+        if getattr(mat, "ge", 0.0):
+            self._note_once(f"{mat.type} GE (structural damping) is not converted; damping is set by the study")
+        return self._named_ply(f"PLY{mid}", base.with_density(base.rho + extra_rho))
+
+    def _named_ply(self, prefix: str, ply) -> str:
+        """Name of an engineering-constants material (``PREFIX``, ``PREFIX_2``, ...), one per value."""
         for name, known in self.ply_materials.items():
             if known == ply:
                 return name
-        same = sum(1 for n in self.ply_materials if n.split("_")[0] == f"PLY{mid}")
-        name = f"PLY{mid}" if same == 0 else f"PLY{mid}_{same + 1}"
+        same = sum(1 for n in self.ply_materials if n.split("_")[0] == prefix)
+        name = prefix if same == 0 else f"{prefix}_{same + 1}"
         self.ply_materials[name] = ply
-        if getattr(mat, "ge", 0.0):
-            self._note_once(f"{mat.type} GE (structural damping) is not converted; damping is set by the study")
         return name
 
     def orientation(self, a: np.ndarray, b: np.ndarray) -> str:
@@ -667,37 +700,71 @@ class _Converter:
             el = self.m.elements[eid]
             if el.type not in ("CBAR", "CBEAM"):
                 continue
-            if np.any(np.abs(np.asarray(el.wa, float)) > 0) or np.any(np.abs(np.asarray(el.wb, float)) > 0):
-                raise BdfCardError(f"{el.type} {eid}: offsets WA/WB are not converted (use RBE2 links)")
-            if (el.pa or 0) or (el.pb or 0):
-                raise BdfCardError(f"{el.type} {eid}: pin flags PA/PB are not converted")
+            if el.type == "CBEAM" and ((el.sa or 0) or (el.sb or 0)):
+                raise BdfCardError(f"CBEAM {eid}: warping scalar points SA/SB are not converted")
             ga, gb = int(el.ga), int(el.gb)
-            xa, xb = self.pos(ga), self.pos(gb)
+            offt = str(getattr(el, "offt", "GGG") or "GGG")
+            wa, wb = (np.zeros(3) if w is None else np.asarray(w, float) * self.L for w in (el.wa, el.wb))
+            if el.g0 is not None:
+                v = self.pos(int(el.g0)) - self.pos(ga)
+            else:
+                v = np.asarray(el.x, float)
+                if offt[0] == "G" and self.cd(ga):
+                    v = v @ _local_axes(self.m.coords[self.cd(ga)], self.m.nodes[ga].get_position())
+            # offsets in the grid's CD frame (G), basic (B) or element (O) axes; element x from end A to end B
+            axes_g = [(_local_axes(self.m.coords[self.cd(g)], self.m.nodes[g].get_position()) if self.cd(g)
+                       else np.eye(3)) for g in (ga, gb)]
+            wa_b = wa @ axes_g[0] if offt[1] == "G" else wa
+            wb_b = wb @ axes_g[1] if offt[2] == "G" else wb
+            if "O" in offt[1:]:
+                ex0 = self.pos(gb) - self.pos(ga)
+                ex0 = ex0 / np.linalg.norm(ex0)
+                ey0 = v - (v @ ex0) * ex0
+                ey0 = ey0 / np.linalg.norm(ey0)
+                elem0 = np.array([ex0, ey0, np.cross(ex0, ey0)])
+                wa_b = wa @ elem0 if offt[1] == "O" else wa_b
+                wb_b = wb @ elem0 if offt[2] == "O" else wb_b
+            xa, xb = self.pos(ga) + wa_b, self.pos(gb) + wb_b
             ex = xb - xa
             length = np.linalg.norm(ex)
             if length <= 0:
-                raise InputError(f"{el.type} {eid}: GA and GB coincide")
+                raise InputError(f"{el.type} {eid}: its ends A and B coincide")
             ex = ex / length
-            if el.g0 is not None:
-                v = self.pos(int(el.g0)) - xa
-            else:
-                v = np.asarray(el.x, float)
-                offt = str(getattr(el, "offt", "GGG") or "GGG")
-                if offt[0] == "G" and self.cd(ga):
-                    v = v @ _local_axes(self.m.coords[self.cd(ga)], self.m.nodes[ga].get_position())
             ey = v - (v @ ex) * ex
             if np.linalg.norm(ey) <= 1e-9 * np.linalg.norm(v):
                 raise InputError(f"{el.type} {eid}: orientation vector parallel to the bar axis")
             ey = ey / np.linalg.norm(ey)
-            groups[(el.pid, tuple(np.round(ey, 9)))].append((el, ga, gb, xa, xb, length))
-        for (pid, ey), items in groups.items():
+            axes = np.array([ex, ey, np.cross(ex, ey)])
+            na = self._bar_end(el, ga, wa_b, _components(el.pa), axes, "A")
+            nb = self._bar_end(el, gb, wb_b, _components(el.pb), axes, "B")
+            linked = bool(np.linalg.norm(wa_b) > 0 or np.linalg.norm(wb_b) > 0)
+            key = (el.pid, tuple(np.round(ey, 9))) if not linked else (el.pid, tuple(np.round(ey, 9)),
+                                                                      tuple(np.round(ex, 9)))
+            groups[key].append((el, na, nb, xa, xb, length))
+        for key, items in groups.items():
+            pid, ey = key[0], key[1]
             prop = self.m.properties[pid]
             sec, dims, area, nsm_l, mid = self._bar_section(prop, items[0][0].eid)
             mat0 = self.m.materials[mid]
             rho = (mat0.rho or 0.0) * self.mass_unit / self.L**3
             a_sec = _ccx_section_area(sec, [d for d in dims])
             mass_per_length = rho * area + nsm_l
-            mat = self.material(mid, rho_scale=0.0, extra_mass_per_volume=mass_per_length / a_sec)
+            orient = ""
+            if len(key) == 3:
+                # an offset bar's ends are knots (its link is another beam there), where CalculiX's expanded
+                # beam with nu > 0 runs 7.5 % stiff in bending (measured); nu = 0 with G = E / (2 (1 + nu)) kept,
+                # in the bar's axes (the material is then cubic: off its axes a diagonal bar ran 7 % soft)
+                from .nastran_laminate import PlyMaterial
+
+                m1 = self._mat1(mid)
+                e = float(m1.e) * self.us.stress_pa
+                nu = float(m1.nu) if m1.nu is not None else float(m1.e) / (2 * float(m1.g)) - 1.0
+                g = e / (2 * (1 + nu))
+                mat = self._named_ply(f"BAR{mid}", PlyMaterial(e, e, e, 0.0, 0.0, 0.0, g, g, g,
+                                                              mass_per_length / a_sec))
+                orient = f", ORIENTATION={self.orientation(np.array(key[2]), np.array(ey))}"
+            else:
+                mat = self.material(mid, rho_scale=0.0, extra_mass_per_volume=mass_per_length / a_sec)
             elset = self._unique_elset(f"P{pid}_B32R")
             rows = []
             for el, ga, gb, xa, xb, length in items:
@@ -708,11 +775,68 @@ class _Converter:
                 self.structural_mass += mass_per_length * length
             self.elem_counts["B32R"] += len(rows)
             self.blocks.append("\n".join(_lines(f"*ELEMENT, TYPE=B32R, ELSET={elset}", rows)))
-            self.blocks.append(f"*BEAM SECTION, ELSET={elset}, MATERIAL={mat}, SECTION={sec}\n"
+            self.blocks.append(f"*BEAM SECTION, ELSET={elset}, MATERIAL={mat}, SECTION={sec}{orient}\n"
                                + ", ".join(_fmt(d) for d in dims) + "\n" + ", ".join(_fmt(c) for c in ey))
         if groups:
             self._note_once("CBAR/CBEAM -> B32R (a mid-node per bar, in NAUX); the section's 1-axis is the bar's "
                             "element y axis (from the orientation vector)")
+
+    def _bar_end(self, el, grid: int, offset_m: np.ndarray, pins: str, axes: np.ndarray, end: str) -> int:
+        """The node of a bar end: the grid itself, or a helper node at the offset end tied to the
+        grid by a rigid link (a stiff massless B32R: CalculiX's ``*RIGID BODY`` and ``*EQUATION``
+        leave beam and shell rotations out, measured), then, with pin flags, a coincident node
+        tied by ``*EQUATION`` on the kept translations (element axes); releases must include
+        all rotations 4, 5, 6 (CalculiX cannot tie a rotation alone)."""
+        node = grid
+        if np.linalg.norm(offset_m) > 0:
+            node = self.aux(self.pos(grid) + offset_m)
+            self._rigid_link(el, grid, node)
+        if pins:
+            if not set("456") <= set(pins):
+                raise BdfCardError(f"{el.type} {el.eid}: pin flags P{end} = {pins}; the converter releases all three "
+                                   f"rotations (with or without translations): P{end} must hold 4, 5 and 6")
+            pinned = self.aux(self.pos(node))
+            kept = np.array([axes[int(c) - 1] for c in "123" if c not in pins])
+            for row, col in _rref_rows(kept):
+                terms = [(pinned, col + 1, row[col])]
+                terms += [(pinned, j + 1, row[j]) for j in range(3) if j != col and abs(row[j]) > 1e-12]
+                terms += [(node, j + 1, -row[j]) for j in range(3) if abs(row[j]) > 1e-12]
+                self.equations.append(_equation_lines(terms))
+            self._note_once("CBAR/CBEAM pin flags: the bar end is a coincident helper node tied by *EQUATION on the "
+                            "kept translations (element axes); all three rotations are released")
+            node = pinned
+        return node
+
+    def _rigid_link(self, el, grid: int, node: int) -> None:
+        """A stiff massless B32R from ``grid`` to the offset end ``node`` (a square section of
+        twice the side of the bar's area, modulus 1e3 x the bar's, nu = 0, no density)."""
+        prop = self.m.properties[el.pid]
+        e_link = 1e3 * float(self._mat1(prop.mid).e) * self.us.stress_pa
+        side = 2.0 * math.sqrt(max(self._bar_area(prop), 1e-30)) * self.L
+        mname = f"LINK_E{e_link:.6g}"
+        if mname not in self.materials:
+            self.materials[mname] = ((mname, 0.0, 1.0), e_link, 0.0, 0.0)
+        xg, xn = self.pos(grid), self.pos(node)
+        d = (xn - xg) / np.linalg.norm(xn - xg)
+        trial = np.eye(3)[int(np.argmin(np.abs(d)))]
+        n1 = trial - (trial @ d) * d
+        n1 = n1 / np.linalg.norm(n1)
+        mid_node = self.aux(0.5 * (xg + xn))
+        e = self.take_eid(None)
+        elset = self._unique_elset(f"LINK{e}")
+        self.blocks.append(f"*ELEMENT, TYPE=B32R, ELSET={elset}\n{e}, {grid}, {mid_node}, {node}")
+        self.blocks.append(f"*BEAM SECTION, ELSET={elset}, MATERIAL={mname}, SECTION=RECT\n{_fmt(side)}, "
+                           f"{_fmt(side)}\n" + ", ".join(_fmt(c) for c in n1))
+        self.elem_counts["B32R"] += 1
+        self.rot_nodes.update((grid, node))
+        self._note_once("CBAR/CBEAM offsets WA/WB: the bar runs between the offset ends, each tied to its grid by a "
+                        "stiff massless B32R link (modulus 1e3 x the bar's; CalculiX's *RIGID BODY and *EQUATION do "
+                        "not tie beam or shell rotations)")
+
+    def _bar_area(self, prop) -> float:
+        if prop.type in ("PBARL", "PBEAML"):
+            return float(np.atleast_1d(prop.Area())[0])
+        return float(np.atleast_1d(prop.A)[0] or 0.0)
 
     def rods(self) -> None:
         groups: dict[tuple, list] = defaultdict(list)
@@ -781,31 +905,59 @@ class _Converter:
                 comps = [int(el.c1 or 0), int(el.c2 or 0)]
                 if not nodes[0]:
                     nodes, comps = nodes[::-1], comps[::-1]
-                if any(c > 3 for c in comps):
-                    raise BdfCardError(f"{el.type} {eid}: rotational component {comps}; CalculiX springs act on "
-                                       "translations only")
                 if not nodes[0]:
                     raise InputError(f"{el.type} {eid}: no grid")
+                if any(c > 3 for c in comps):
+                    if any(0 < c <= 3 for c in comps):
+                        raise BdfCardError(f"{el.type} {eid}: components {comps} couple a rotation with a translation; "
+                                           "not converted")
+                    (na, ca), (nb, cb) = (self._rotation_dof(n, c, el.type, eid) for n, c in zip(nodes, comps))
+                    self._spring(eid, na, ca, nb, cb, k * self.us.force_n * self.L, el.type)
+                    continue
                 self._spring(eid, nodes[0], comps[0], nodes[1], comps[1], k * kf, el.type)
             elif el.type == "CBUSH":
                 prop = self.m.properties[el.pid]
                 ks = [float(x or 0.0) for x in (list(prop.Ki) + [0.0] * 6)[:6]]
-                if any(ks[3:]):
-                    raise BdfCardError(f"CBUSH {eid}: rotational stiffness K4..K6 = {ks[3:]}; CalculiX springs act on "
-                                       "translations only")
                 ga, gb = int(el.Ga()), (int(el.Gb()) if el.Gb() else 0)
                 axes = self._bush_axes(el, ga, gb)
-                for i in range(3):
+                for i in range(6):
                     if ks[i] == 0:
                         continue
-                    j = int(np.argmax(np.abs(axes[i])))
-                    if abs(abs(axes[i][j]) - 1.0) > 1e-9:
-                        raise BdfCardError(f"CBUSH {eid}: element axis {i + 1} = {axes[i].round(6).tolist()} is not a "
+                    ax = axes[i % 3]
+                    j = int(np.argmax(np.abs(ax)))
+                    if abs(abs(ax[j]) - 1.0) > 1e-9:
+                        raise BdfCardError(f"CBUSH {eid}: element axis {i % 3 + 1} = {ax.round(6).tolist()} is not a "
                                            "basic axis; only bushes along the basic axes are converted")
-                    self._spring(eid, ga, j + 1, gb, j + 1 if gb else 0, ks[i] * kf, "CBUSH")
+                    if i < 3:
+                        self._spring(eid, ga, j + 1, gb, j + 1 if gb else 0, ks[i] * kf, "CBUSH")
+                    else:
+                        na, ca = self._rotation_dof(ga, j + 4, "CBUSH", eid)
+                        nb, cb = self._rotation_dof(gb, j + 4, "CBUSH", eid)
+                        self._spring(eid, na, ca, nb, cb, ks[i] * self.us.force_n * self.L, "CBUSH")
                 if any(ks[:3]):
                     self._note_once("CBUSH: one SPRING per non-zero K1..K3 along the basic axis it acts on "
                                     "(damping B and GE not converted)")
+
+    def _rotation_dof(self, grid: int, comp: int, what: str, eid: int) -> tuple[int, int]:
+        """(node, DOF) carrying rotation ``comp`` (4..6) of ``grid``: the ROT NODE of the
+        ``*RIGID BODY`` of the grid's RBE2, whose translations 1..3 are the body's rotations
+        (a rotational spring there is exact: measured sqrt(k/J) to 7 digits). (0, 0) for ground."""
+        if not grid:
+            return 0, 0
+        if self.cd(grid):
+            raise BdfCardError(f"{what} {eid}: GRID {grid} has a displacement frame CD = {self.cd(grid)}; springs on "
+                               "grids with a non-basic CD are not converted")
+        rbe = self.rbe2_of_grid.get(grid)
+        if rbe is None or rbe not in self.rigid_sets:
+            raise BdfCardError(
+                f"{what} {eid}: rotational component {comp} on GRID {grid}, which is not on an RBE2 (CM 123...); "
+                "CalculiX's springs and MPCs on the rotations of beam and shell nodes do not act (measured), so "
+                "rotational springs are converted on RBE2 grids only (the rigid body's rotation node)")
+        if rbe not in self.rbe2_rot:
+            self.rbe2_rot[rbe] = self.aux(self.pos(int(self.m.rigid_elements[rbe].gn)))
+        self._note_once("rotational CELAS/CBUSH: a SPRING on the rotation node of the grid's RBE2 rigid body "
+                        "(its translations are the body's rotations)")
+        return self.rbe2_rot[rbe], comp - 3
 
     def _bush_axes(self, el, ga, gb) -> np.ndarray:
         cid = el.cid
@@ -1052,7 +1204,7 @@ class _Converter:
         for eid, members in self.rigid_sets.items():
             r = self.m.rigid_elements[eid]
             gn = int(r.gn)
-            rot = self.aux(self.pos(gn))
+            rot = self.rbe2_rot[eid] if eid in self.rbe2_rot else self.aux(self.pos(gn))
             self.rbe2_ref_rot.setdefault(gn, rot)
             self.blocks.append("\n".join([f"*NSET, NSET=RBE2_{eid}"] +
                                          [", ".join(str(n) for n in members[k:k + 8])

@@ -1,0 +1,155 @@
+"""CBAR/CBEAM offsets and pin flags, rotational CELAS/CBUSH through the Nastran -> CalculiX
+converter (impmob_uq.fe.nastran_bdf).
+
+Oracles (none from the converter): Euler-Bernoulli cantilever, clamped-clamped and
+clamped-pinned beams; the parallel-axis theorem for two offset bars on one line of grids; the
+torsional spring-mass sqrt(k/J).
+"""
+
+from __future__ import annotations
+
+import shutil
+import textwrap
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyNastran")
+
+from impmob_uq.fe.calculix import parse_dat, run_ccx
+from impmob_uq.fe.nastran_bdf import BdfCardError, convert_bdf
+
+needs_ccx = pytest.mark.skipif(shutil.which("ccx") is None, reason="CalculiX ccx not installed")
+
+E, RHO, SIDE = 2.1e11, 7800.0, 0.01  # steel, square 10 mm bars
+I_BAR, A_BAR = SIDE**4 / 12, SIDE**2
+N_BARS = 40  # along x, 1 m
+
+
+def _deck(path, bulk: str, case: str = "SPC = 1\n"):
+    path.mkdir(parents=True, exist_ok=True)
+    p = path / "t.bdf"
+    p.write_text("SOL 103\nCEND\n" + case + "BEGIN BULK\n" + textwrap.dedent(bulk).strip() + "\nENDDATA\n")
+    return p
+
+
+def _freqs(conv, nev: int):
+    deck = conv.inp_path.read_text() + f"*STEP\n*FREQUENCY\n{nev}\n*END STEP\n"
+    return np.asarray(parse_dat(run_ccx(deck, timeout_s=300).dat).frequency_hz[0])
+
+
+def _beam(bars: str, spc: str) -> str:
+    grids = "\n".join(f"GRID,{i + 1},,{i / N_BARS},0.,0." for i in range(N_BARS + 1))
+    return f"{grids}\n{bars}\nPBARL,1,1,,BAR\n,{SIDE},{SIDE}\nMAT1,1,{E},,0.3,{RHO}\nSPC1,1,123456,{spc}"
+
+
+def _eb(beta_l: float) -> float:
+    """Euler-Bernoulli frequency (beta L)^2 / (2 pi) sqrt(E I / (rho A L^4)) of the 1 m bar [Hz]."""
+    return beta_l**2 / (2 * np.pi) * np.sqrt(E * I_BAR / (RHO * A_BAR))
+
+
+# --------------------------------------------------------------------------- offsets
+@needs_ccx
+def test_offset_cantilever_and_two_offset_bars_parallel_axis(tmp_path):
+    """(a) A cantilever of 40 CBARs whose ends are offset WA = WB = (0, 0, 10 mm) from grids on
+    the x axis, clamped at grid 1: the Euler-Bernoulli cantilever, 8.382 Hz in both planes, to
+    0.5 % (measured 8.381; the rigid link clamps the offset root). (b) Two such bars on the same
+    grids, offset +10 and -10 mm: bending in the x-z plane is the parallel-axis section
+    2 (I + A e^2) with mass 2 rho A, 30.22 Hz, to 1 % (measured -0.26 %: the bars are tied only
+    at the grids, a Vierendeel girder slightly softer in shear); bending in the x-y plane stays
+    8.382 Hz (0.5 %). The mass is the bars' (links massless)."""
+    one = "\n".join(f"CBAR,{i + 1},1,{i + 1},{i + 2},0.,1.,0.\n,,,0.,0.,0.01,0.,0.,0.01" for i in range(N_BARS))
+    conv = convert_bdf(_deck(tmp_path / "a", _beam(one, "1")), tmp_path / "a", units="m-N-s")
+    assert conv.element_counts == {"B32R": 3 * N_BARS}  # each bar and its two links
+    assert conv.mass_kg == pytest.approx(RHO * A_BAR * 1.0, rel=1e-9)
+    assert any("WA/WB" in n for n in conv.notes)
+    f = _freqs(conv, 4)
+    np.testing.assert_allclose(f[:2], _eb(1.8751), rtol=0.005)
+    two = one + "\n" + "\n".join(f"CBAR,{i + 101},1,{i + 1},{i + 2},0.,1.,0.\n,,,0.,0.,-0.01,0.,0.,-0.01"
+                                 for i in range(N_BARS))
+    conv2 = convert_bdf(_deck(tmp_path / "b", _beam(two, "1")), tmp_path / "b", units="m-N-s")
+    assert conv2.mass_kg == pytest.approx(2 * RHO * A_BAR, rel=1e-9)
+    f2 = _freqs(conv2, 4)
+    i_two = 2 * (I_BAR + A_BAR * 0.01**2)
+    parallel = 1.8751**2 / (2 * np.pi) * np.sqrt(E * i_two / (RHO * 2 * A_BAR))
+    assert parallel == pytest.approx(30.22, abs=0.01)
+    assert f2[0] == pytest.approx(_eb(1.8751), rel=0.005)
+    assert f2[1] == pytest.approx(parallel, rel=0.01)
+
+
+# --------------------------------------------------------------------------- pin flags
+@needs_ccx
+def test_pin_flags_release_the_rotations(tmp_path):
+    """40 CBARs between grids clamped at both ends (123456). With PA = 456 on the first bar its
+    end at grid 1 is a hinge: the clamped-pinned beam, (beta L)^2 = 15.418, 36.76 Hz, to 0.5 %
+    (measured +0.16 %), in both planes; without pin flags the clamped-clamped 53.34 Hz (22.373)
+    to 0.5 %."""
+    def bars(pa):
+        return "\n".join(f"CBAR,{i + 1},1,{i + 1},{i + 2},0.,1.,0.\n,{pa if i == 0 else ''}" for i in range(N_BARS))
+
+    pinned = convert_bdf(_deck(tmp_path / "p", _beam(bars("456"), f"1,{N_BARS + 1}")), tmp_path / "p",
+                         units="m-N-s")
+    clamped = convert_bdf(_deck(tmp_path / "c", _beam(bars(""), f"1,{N_BARS + 1}")), tmp_path / "c",
+                          units="m-N-s")
+    assert any("pin flags" in n for n in pinned.notes)
+    fp, fc = _freqs(pinned, 4), _freqs(clamped, 4)
+    assert _eb(15.418**0.5) == pytest.approx(36.76, abs=0.01)
+    np.testing.assert_allclose(fp[:2], _eb(15.418**0.5), rtol=0.005)
+    np.testing.assert_allclose(fc[:2], _eb(22.373**0.5), rtol=0.005)
+
+
+@pytest.mark.parametrize("pa", ["5", "6", "56", "4", "1"])
+def test_partial_rotation_release_refused(tmp_path, pa):
+    bulk = _beam(f"CBAR,1,1,1,2,0.,1.,0.\n,{pa}", "1")
+    with pytest.raises(BdfCardError, match="PA = "):
+        convert_bdf(_deck(tmp_path, bulk), tmp_path, units="m-N-s")
+
+
+# --------------------------------------------------------------------------- rotational springs
+def _ballast(n: int = 10) -> str:
+    """Grids with 1 kg on grounded 1e12 N/m springs (modes near 160 kHz): ARPACK needs more DOFs
+    than a tiny spring-mass deck has."""
+    lines = []
+    for i in range(n):
+        g = 9001 + i
+        lines.append(f"GRID,{g},,{10.0 + i},10.,10.")
+        lines.append(f"CONM2,{g},{g},,1.")
+        lines += [f"CELAS2,{g * 10 + c},1.e12,{g},{c}" for c in (1, 2, 3)]
+    return "\n".join(lines)
+
+
+@needs_ccx
+def test_rotational_celas_and_cbush_on_an_rbe2_grid(tmp_path):
+    """A rigid body (RBE2 from grid 1 to grid 2) carrying a CONM2 with inertia J_xx = 0.5,
+    J_yy = 0.8 kg m^2 at grid 1, translations and the z rotation held: a CELAS1 on component 4
+    (k = 2000 N m/rad) and a grounded CBUSH with K5 = 5000 N m/rad give the torsional
+    spring-mass frequencies sqrt(k/J)/(2 pi) = 10.066 and 12.582 Hz, to 1e-4 (measured to 7
+    digits on the rigid body's rotation node)."""
+    bulk = """
+    GRID,1,,0.,0.,0.
+    GRID,2,,0.,0.1,0.
+    RBE2,10,1,123456,2
+    CONM2,20,1,,3.,,,,,+C
+    +C,0.5,,0.8,,,0.3
+    CELAS1,30,31,1,4
+    PELAS,31,2000.
+    CBUSH,40,41,1,,,,,0
+    PBUSH,41,K,0.,0.,0.,0.,5000.,0.
+    SPC1,1,1236,1
+    """
+    conv = convert_bdf(_deck(tmp_path, textwrap.dedent(bulk) + _ballast()), tmp_path, units="m-N-s")
+    assert any("rotational CELAS/CBUSH" in n for n in conv.notes)
+    f = _freqs(conv, 2)
+    np.testing.assert_allclose(f, [np.sqrt(2000 / 0.5) / (2 * np.pi), np.sqrt(5000 / 0.8) / (2 * np.pi)], rtol=1e-4)
+    assert f[0] == pytest.approx(10.066, abs=1e-3)
+
+
+def test_rotational_spring_off_an_rbe2_refused(tmp_path):
+    """On a beam grid CalculiX's springs and MPCs on rotations do not act (measured): refused,
+    naming the grid; a spring coupling a rotation with a translation too."""
+    bulk = _beam("CBAR,1,1,1,2,0.,1.,0.\nCELAS1,30,31,2,4\nPELAS,31,2000.", "1")
+    with pytest.raises(BdfCardError, match="GRID 2, which is not on an RBE2"):
+        convert_bdf(_deck(tmp_path / "a", bulk), tmp_path / "a", units="m-N-s")
+    mixed = _beam("CBAR,1,1,1,2,0.,1.,0.\nCELAS1,30,31,2,4,3,1\nPELAS,31,2000.", "1")
+    with pytest.raises(BdfCardError, match="couple a rotation with a translation"):
+        convert_bdf(_deck(tmp_path / "b", mixed), tmp_path / "b", units="m-N-s")
