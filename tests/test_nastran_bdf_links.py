@@ -153,3 +153,32 @@ def test_rotational_spring_off_an_rbe2_refused(tmp_path):
     mixed = _beam("CBAR,1,1,1,2,0.,1.,0.\nCELAS1,30,31,2,4,3,1\nPELAS,31,2000.", "1")
     with pytest.raises(BdfCardError, match="couple a rotation with a translation"):
         convert_bdf(_deck(tmp_path / "b", mixed), tmp_path / "b", units="m-N-s")
+
+
+@needs_ccx
+def test_offset_stiffener_on_a_shell_strip_is_the_composite_beam(tmp_path):
+    """A cantilevered aluminium strip (1 m x 40 mm x 2 mm, 40 x 2 CQUAD4, nu = 0) with a 10 mm
+    steel CBAR stiffener along its middle grid line, offset 6 mm above the strip's mid-surface
+    (WA = WB = (0, 0, 6 mm)): the first bending frequency of the composite Euler-Bernoulli beam,
+    EI = sum E_i (I_i + A_i d_i^2) about the modulus-weighted neutral axis, 10.278 Hz, to 0.5 %
+    (measured -0.02 %): the links carry the shell rotations into the offset bar."""
+    ep, tp, b, eb, e = 7.0e10, 0.002, 0.04, 2.1e11, 0.006
+    nx = 40
+    lines = [f"GRID,{j * (nx + 1) + i + 1},,{i / nx},{b * j / 2 - b / 2},0." for j in range(3) for i in range(nx + 1)]
+    for j in range(2):
+        for i in range(nx):
+            n1 = j * (nx + 1) + i + 1
+            lines.append(f"CQUAD4,{j * nx + i + 1},1,{n1},{n1 + 1},{n1 + nx + 2},{n1 + nx + 1}")
+    for i in range(nx):
+        g = nx + 2 + i
+        lines.append(f"CBAR,{1000 + i},2,{g},{g + 1},0.,1.,0.\n,,,0.,0.,{e},0.,0.,{e}")
+    lines.append(f"PSHELL,1,1,{tp},1\nMAT1,1,{ep},,0.,2700.\nPBARL,2,3,,BAR\n,{SIDE},{SIDE}\nMAT1,3,{eb},,0.3,{RHO}")
+    lines.append(f"SPC1,1,123456,1,{nx + 2},{2 * nx + 3}")
+    conv = convert_bdf(_deck(tmp_path, "\n".join(lines)), tmp_path, units="m-N-s")
+    ea = np.array([ep * tp * b, eb * A_BAR])
+    z = np.array([0.0, e])
+    zn = ea @ z / ea.sum()
+    ei = ep * (b * tp**3 / 12 + tp * b * zn**2) + eb * (I_BAR + A_BAR * (e - zn) ** 2)
+    f_eb = 1.8751**2 / (2 * np.pi) * np.sqrt(ei / (2700 * tp * b + RHO * A_BAR))
+    assert f_eb == pytest.approx(10.278, abs=1e-3)
+    assert _freqs(conv, 2)[0] == pytest.approx(f_eb, rel=0.005)
