@@ -127,3 +127,35 @@ def test_static_op2_bad_input_names_the_request(truss_files, tmp_path):  # noqa:
     bad = _write_static_op2(tmp_path / "stray.op2", stray, t.k, t.m)
     with pytest.raises(InputError, match=r"loads GRID 6 z"):
         read_op2_static_compliance(bad, IFACE, units="mm-N-t", bdf_path=t.bdf)
+
+
+def test_study_file_static_op2_key(truss_files, tmp_path):  # noqa: F811
+    """[carrier] kind = "nastran_op2" with static_op2 (and bdf for the CD frames): the study's carrier
+    holds G = (K_ff^-1)_zz at GRID 4 (m/N) and the residual of the modes above max_frequency_hz;
+    a missing file and a calculix carrier with the key are problems naming carrier.static_op2."""
+    from test_carrier_cache import STUDY
+
+    from impmob_uq.study.config import load_study, validate_study
+
+    t = truss_files
+    loads = np.zeros((9, 1))
+    loads[2, 0] = 1.0  # GRID 4 z
+    _write_static_op2(tmp_path / "unit.op2", loads, t.k, t.m)
+    for name, src in (("truss.op2", t.op2), ("truss.bdf", t.bdf)):
+        (tmp_path / name).write_bytes(src.read_bytes())
+    text = (STUDY.replace('kind = "calculix"', 'kind = "nastran_op2"\nunits = "mm-N-t"\nmass_kg = 7.2\n'
+                          'static_op2 = "unit.op2"\nbdf = "truss.bdf"')
+            .replace('deck = "cantilever.inp"', 'deck = "truss.op2"').replace('cache_dir = "cache"\n', "")
+            .replace("position_m = [1.0, 0.0, 0.0]", "node = 4"))
+    path = tmp_path / "truss.toml"
+    path.write_text(text)
+    car = load_study(path).system.carrier
+    g_zz = np.linalg.inv(t.k[9:, 9:])[2, 2] * 1e-3
+    assert car.static_compliance[0, 0] == pytest.approx(g_zz, rel=2e-6)
+    assert car.n_modes == 7  # modes below 3 x 150 Hz: 97.5 ... 380.3 Hz of the truss's 9 (to 549.6 Hz)
+    phi = car.mode_shapes[:, 0]
+    w2 = (2 * np.pi * car.natural_frequency_hz) ** 2
+    assert car.residual_compliance()[0, 0] == pytest.approx(g_zz - np.sum(phi**2 / w2), rel=1e-6)
+    path.write_text(text.replace('static_op2 = "unit.op2"', 'static_op2 = "none.op2"'))
+    assert any(p.startswith("carrier.static_op2: Nastran SOL 101 OP2 file 'none.op2' not found")
+               for p in validate_study(path))

@@ -37,7 +37,7 @@ from .config_reader import MISSING, Problems, Table
 FE_CARRIER_KINDS: tuple[str, ...] = ("calculix", "nastran_bdf", "nastran_op2")
 #: keys those kinds use beyond the common ones of config_system
 FE_CARRIER_KEYS: tuple[str, ...] = ("deck", "interface", "directions", "base_reference_m", "cache_dir",
-                                    "timeout_s", "units", "conm2", "conm2_names")
+                                    "timeout_s", "units", "conm2", "conm2_names", "static_op2", "bdf")
 #: what ``[carrier] conm2`` can be for a Nastran deck
 CONM2_CHOICES: tuple[str, ...] = ("mass", "skip", "units")
 #: an anchored unit's mass against its CONM2's (relative difference): a note above the first, an
@@ -367,6 +367,9 @@ def _calculix(t: Table, freq, rebuild: bool = False, kind: str = "calculix", anc
     for k in _NOT_USED:
         if t.has(k):
             t.add(k, f"not used by a carrier of kind {kind!r} (the deck gives the model and its mass)")
+    for k in ("static_op2", "bdf"):
+        if t.has(k):
+            t.add(k, f"not used by a carrier of kind {kind!r} (the FE run gives the compliance and the frames)")
     if deck is None or (not points and conm2 != "units") or None in points or None in (fmax, dirs, ref, timeout) \
             or (dkey is not None and dval is None) or (kind == "nastran_bdf" and None in (units, conm2)):
         return None, {}
@@ -478,6 +481,8 @@ def _op2(t: Table, freq):
     dkey = t.exclusive(("damping", "q"), required=True, what=" (an OP2 of modes holds no damping)")
     dval = None if dkey is None else t.number(dkey, gt=0)
     mass = t.number("mass_kg", None, unit="kg", gt=0)
+    static = t.file("static_op2", None, what="Nastran SOL 101 OP2 file")
+    bdf = t.file("bdf", None, what="Nastran deck")
     for k in ("file", "cache_dir", "timeout_s"):
         if t.has(k):
             t.add(k, "not used by a carrier of kind 'nastran_op2' (the OP2 is read, no FE run)")
@@ -498,11 +503,14 @@ def _op2(t: Table, freq):
     try:
         carrier, _report = carrier_from_op2(path, iface, units=units, max_frequency_hz=fmax, directions=tuple(dirs),
                                             base_reference_m=tuple(ref), damping=damping, damping_model=model,
-                                            mass_kg=mass)
+                                            mass_kg=mass, static_op2=static, bdf_path=bdf)
     except (InputError, FEError) as exc:
-        t.add("deck", str(exc))
+        msg = str(exc)
+        t.add("static_op2" if msg.startswith("static_op2:") else "deck", msg.removeprefix("static_op2: "))
         return None, {}
-    return carrier, {"source": f"Nastran OP2 {path.name} ({units}, impmob_uq.fe.nastran_op2)", "_source": path}
+    return carrier, {"source": f"Nastran OP2 {path.name} ({units}, impmob_uq.fe.nastran_op2)"
+                     + (f" with the static compliance of {static.name}" if static is not None else ""),
+                     "_source": path, "report": {"notes": list(_report.notes)}}
 
 
 def read_fe_carrier(t, kind: str, freq, anchors=(), unit_names=()):
