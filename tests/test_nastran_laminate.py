@@ -278,3 +278,32 @@ def test_mat8_pshell_sandwich_and_offset_sandwich_refused(tmp_path):
     with pytest.raises(BdfCardError, match="corner thicknesses"):
         convert_bdf(_deck(tmp_path / "c", textwrap.dedent(base) + f"CQUAD4,1,1,1,2,3,4\n,,,0.1,0.1,0.1,0.1\nPCOMP,1\n,8,0.1,0.\n{MAT8}",
                           ""), tmp_path / "c", units="m-N-s")
+
+
+@pytest.mark.slow
+@needs_ccx
+def test_deck_carrier_of_a_laminate_plate_with_a_conm2(tmp_path):
+    """The [0/90]s plate (32 x 24) with a 0.5 kg CONM2 at its centre grid, through the deck
+    carrier builder at that grid (z): it runs (a MASS on a grid of stacked ply shells failed with
+    CalculiX's ``*ERROR in add_bo_st`` until the converter gave it zero-stiffness pattern
+    springs), the carrier mass is plate + CONM2 (0.884 kg), kept plus residual effective mass is
+    the whole, and the static compliance at the centre is the Navier double series of the
+    point-loaded plate, w/F = 4/(ab) sum_{m,n odd} 1/(pi^4 (D11 (m/a)^4 + 2 (D12 + 2 D66)
+    (m/a)^2 (n/b)^2 + D22 (n/b)^4)) = 5.685e-5 m/N, within 1 % (measured -0.25 %)."""
+    from impmob_uq.fe.user_deck import InterfacePoint, build_deck_carrier
+
+    nx, ny, t = 32, 24, 0.0005
+    centre = (ny // 2) * (nx + 1) + nx // 2 + 1
+    conv = convert_bdf(_deck(tmp_path, _plate(nx, ny, f"PCOMP,1,,,,,,,SYM\n,8,{t},0.,,8,{t},90.\n{MAT8}\n"
+                                                      f"CONM2,77,{centre},,0.5")), tmp_path, units="m-N-s")
+    car, rep = build_deck_carrier(conv.inp_path, [InterfacePoint("P", node=centre, dofs=("z",))], 1000.0,
+                                  directions=("z",), damping=0.02, damping_model="viscous")
+    assert car.mass_kg == pytest.approx(RHO * 4 * t * A * B + 0.5, rel=1e-9)
+    assert rep.kept_fraction["z"] + rep.residual_fraction["z"] == pytest.approx(1.0, abs=1e-9)
+    z = np.arange(-2, 3) * t
+    d = sum(_qbar(E1, E2, NU12, G12, th) * (z[k + 1] ** 3 - z[k] ** 3) / 3 for k, th in enumerate([0, 90, 90, 0]))
+    m, n = np.meshgrid(np.arange(1, 400, 2), np.arange(1, 400, 2))
+    w = np.sum(4 / (A * B) / (np.pi**4 * (d[0, 0] * (m / A) ** 4 + 2 * (d[0, 1] + 2 * d[2, 2]) * (m / A) ** 2
+                                          * (n / B) ** 2 + d[1, 1] * (n / B) ** 4)))
+    assert w == pytest.approx(5.685e-5, rel=1e-3)
+    assert car.static_compliance[0, 0] == pytest.approx(w, rel=0.01)

@@ -362,6 +362,7 @@ class _Converter:
         self.rbe2_ref_rot: dict[int, int] = {}
         self._elsets: set[str] = set()
         self.pattern_nodes: set[int] = set()
+        self.laminate_nodes: set[int] = set()  # grids of stacked ply shells
         self.rbe2_rot: dict[int, int] = {}  # RBE2 eid -> its rotation node, made early for a rotational spring
         self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
         self.orientations: dict[tuple, str] = {}  # (a, b) -> name
@@ -591,6 +592,7 @@ class _Converter:
                 self.struct_eids.append(eid)
                 self.structural_mass += area * t_m * self.ply_materials[mat].rho
             self.rot_nodes.update(nodes)
+            self.laminate_nodes.update(nodes)
         for (pid, ctype, k, mat, ori, t_m, offset), rows in groups.items():
             elset = self._unique_elset(f"P{pid}_L{k + 1}_{ctype}")
             self.elem_counts[ctype] += len(rows)
@@ -1136,6 +1138,10 @@ class _Converter:
                                f"*SPRING, ELSET={elset}\n{c}\n0.")
 
     def _mass_element(self, eid, node, m_si) -> None:
+        if node in self.laminate_nodes:
+            # a MASS on a grid of stacked ply shells (a CalculiX knot) fails without them
+            # (``*ERROR in add_bo_st: coefficient should be 0``, measured)
+            self._pattern_springs(node)
         e = self.take_eid(eid)
         elset = self._unique_elset(f"MASS{e}")
         self.blocks.append(f"*ELEMENT, TYPE=MASS, ELSET={elset}\n{e}, {node}\n*MASS, ELSET={elset}\n{_fmt(m_si)}")
