@@ -7,7 +7,9 @@ samples per call, one BLAS thread. The symmetric kernel (frequency blocks of
 each stage (``fused_transfer_functions(..., stop_after=k)``; stage 0 is the Python argument
 packing and the compiled call alone), min of repeats, interleaved so that the load of a shared
 machine hits every stage alike; the difference between consecutive stops is the stage's cost.
-The load average is printed: on a loaded machine the figures are upper bounds. Also printed, in the same run: the whole solve() and the rms (the trapezoid weights
+Times are the CPU time of the calling thread (``time.thread_time``; the kernel and the one BLAS
+thread run on it), which a shared machine's other jobs disturb less than the wall clock; the
+wall-clock figure of solve() + rms is printed beside it, and the load average. Also printed, in the same run: the whole solve() and the rms (the trapezoid weights
 product of the runner), and the pure-numpy path. Run:  python benchmarks/bench_solver_stages.py
 """
 
@@ -49,35 +51,39 @@ def main(n_samples=64, repeat=12):
     g = car.residual_compliance()
     w = trapezoid_weights(f)
     best = {k: np.inf for k, _ in STAGES} | {"solve": np.inf, "rms": np.inf, "numpy": np.inf}
+    wall = {"solve": np.inf, "rms": np.inf}
+
+    def timed(key, fn, *args, **kwargs):
+        t, c = time.perf_counter(), time.thread_time()
+        out = fn(*args, **kwargs)
+        best[key] = min(best[key], time.thread_time() - c)
+        if key in wall:
+            wall[key] = min(wall[key], time.perf_counter() - t)
+        return out
+
     for r in range(repeat):
         for k, _ in STAGES:
-            t = time.perf_counter()
-            sv._compiled_transfer(omega, car, exc, g, None, sb.units, idx, request, stop_after=k)
-            best[k] = min(best[k], time.perf_counter() - t)
-        t = time.perf_counter()
-        psd = sv.solve(sb, f, **kw).psd
-        best["solve"] = min(best["solve"], time.perf_counter() - t)
-        t = time.perf_counter()
-        np.sqrt(psd.transpose(0, 2, 1) @ w)
-        best["rms"] = min(best["rms"], time.perf_counter() - t)
+            timed(k, sv._compiled_transfer, omega, car, exc, g, None, sb.units, idx, request, stop_after=k)
+        psd = timed("solve", sv.solve, sb, f, **kw).psd
+        timed("rms", lambda x: np.sqrt(x.transpose(0, 2, 1) @ w), psd)
         if r < 2:
-            t = time.perf_counter()
-            psd_np = sv.solve(sb, f, use_compiled=False, **kw).psd
-            best["numpy"] = min(best["numpy"], time.perf_counter() - t)
+            psd_np = timed("numpy", sv.solve, sb, f, use_compiled=False, **kw).psd
     ms = {k: v / n_samples * 1e3 for k, v in best.items()}
+    ms_wall = {k: v / n_samples * 1e3 for k, v in wall.items()}
     err = float(np.max(np.abs(psd_np - psd) / np.max(np.abs(psd), axis=1, keepdims=True)))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"MetOp-size case, {n_samples} samples per call, ms per sample (min of {repeat}); "
+    print(f"MetOp-size case, {n_samples} samples per call, CPU ms per sample of this thread (min of {repeat}); "
           f"frequency block {FREQ_BLOCK}; load average {load:.1f} on {os.cpu_count()} cores")
     prev = 0.0
     for k, name in STAGES:
         print(f"  {name:<55s} {ms[k] - prev:7.3f}  (cumulative {ms[k]:.3f})")
         prev = ms[k]
     print(f"  {'rms of 16 channels (psd @ trapezoid weights)':<55s} {ms['rms']:7.3f}")
-    print(f"solve() + rms                                           {ms['solve'] + ms['rms']:7.3f}")
+    print(f"solve() + rms                                           {ms['solve'] + ms['rms']:7.3f}  "
+          f"(wall clock {ms_wall['solve'] + ms_wall['rms']:.3f})")
     print(f"pure-numpy path (same numbers, max rel diff {err:.1e})    {ms['numpy']:7.3f}  "
           f"ratio {ms['numpy'] / ms['solve']:.1f}x")
-    return ms
+    return ms | {"solve_wall": ms_wall["solve"], "rms_wall": ms_wall["rms"]}
 
 
 if __name__ == "__main__":
