@@ -307,3 +307,48 @@ def test_deck_carrier_of_a_laminate_plate_with_a_conm2(tmp_path):
                                           * (n / B) ** 2 + d[1, 1] * (n / B) ** 4)))
     assert w == pytest.approx(5.685e-5, rel=1e-3)
     assert car.static_compliance[0, 0] == pytest.approx(w, rel=0.01)
+
+
+@pytest.mark.slow
+@needs_ccx
+def test_tilted_laminate_plate_is_the_flat_one(tmp_path):
+    """The [0/90]s plate on 16 x 12 CQUAD4 in the basic x-y plane, and the same plate with its
+    GRIDs given in a CORD2R frame turned 30 degrees about x and 40 degrees about the new z (CP and
+    CD in that frame, the SPCs in it): the same 6 frequencies to 1e-5 (the ply axes follow the
+    element edges and normals, not the basic axes). With CTRIA3 (each quad split in two) the
+    stack is S3 with the same mass; CalculiX's S3 locks in bending (measured here 3.4x the quads'
+    first frequency, and 3.6x for a plain PSHELL on the same triangles: the converter's CTRIA3 ->
+    S3 of every shell, not of laminates only), so only that it runs is checked."""
+    t = 0.0005
+    prop = f"PCOMP,1,,,,,,,SYM\n,8,{t},0.,,8,{t},90.\n{MAT8}"
+    flat = convert_bdf(_deck(tmp_path / "flat", _plate(16, 12, prop)), tmp_path / "flat", units="m-N-s")
+    c30, s30, c40, s40 = np.cos(np.radians(30)), np.sin(np.radians(30)), np.cos(np.radians(40)), np.sin(np.radians(40))
+    rx = np.array([[1, 0, 0], [0, c30, -s30], [0, s30, c30]])
+    rz = np.array([[c40, -s40, 0], [s40, c40, 0], [0, 0, 1]])
+    rot = rx @ rz  # columns: the frame's axes in basic
+    origin = np.array([0.1, -0.2, 0.3])
+    zpt, xpt = origin + rot[:, 2], origin + rot[:, 0]
+    frame = ("CORD2R,9,," + ",".join(f"{v:.15g}" for v in np.hstack([origin, zpt])) + "\n,"
+             + ",".join(f"{v:.15g}" for v in xpt))
+    lines = []
+    for line in _plate(16, 12, prop).splitlines():
+        if line.startswith("GRID"):
+            f = line.split(",")
+            line = f"GRID,{f[1]},9,{f[3]},{f[4]},{f[5]},9"
+        lines.append(line)
+    tilted_bulk = "\n".join(lines) + "\n" + frame
+    tilted = convert_bdf(_deck(tmp_path / "tilt", tilted_bulk), tmp_path / "tilt", units="m-N-s")
+    assert tilted.mass_kg == pytest.approx(flat.mass_kg, rel=1e-12)
+    f_flat, f_tilt = _freqs(flat, 6), _freqs(tilted, 6)
+    np.testing.assert_allclose(f_tilt, f_flat, rtol=1e-5)
+    tri_lines = []
+    for line in _plate(16, 12, prop).splitlines():
+        if line.startswith("CQUAD4"):
+            f = line.split(",")
+            e, g = int(f[1]), f[3:7]
+            line = f"CTRIA3,{2 * e - 1},1,{g[0]},{g[1]},{g[2]}\nCTRIA3,{2 * e},1,{g[0]},{g[2]},{g[3]}"
+        tri_lines.append(line)
+    tri = convert_bdf(_deck(tmp_path / "tri", "\n".join(tri_lines)), tmp_path / "tri", units="m-N-s")
+    assert tri.element_counts == {"S3": 3 * 2 * 16 * 12}
+    assert tri.mass_kg == pytest.approx(flat.mass_kg, rel=1e-12)
+    assert np.all(_freqs(tri, 2) > f_flat[:2])  # it runs; S3 is far too stiff (see the docstring)
