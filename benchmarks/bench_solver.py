@@ -118,12 +118,21 @@ def lmfbs(system, f):
     return psd, np.sqrt(np.trapezoid(psd, f, axis=0))
 
 
-def timeit(fn, repeat=3):
-    best = np.inf
+WALL = {}
+
+
+def timeit(fn, repeat=3, key=None):
+    """Min over ``repeat`` runs of the calling thread's CPU time (everything here runs on it, BLAS
+    pinned to one thread; a shared machine's other jobs disturb it less than the wall clock); the
+    min wall-clock time goes to ``WALL[key]``."""
+    best = wall = np.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         out = fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.thread_time() - c)
+        wall = min(wall, time.perf_counter() - t)
+    if key is not None:
+        WALL[key] = wall
     return best, out
 
 
@@ -132,7 +141,7 @@ def main(n_samples=64, n_loop=4):
     f = np.geomspace(20.0, 2000.0, 1200)  # log-spaced analysis grid [Hz]
     sb = batched_system(system, n_samples)
     ours(batched_system(system, 2), f)  # JIT warm-up
-    t_ours, (psd_b, rms_b) = timeit(lambda: ours(sb, f))
+    t_ours, (psd_b, rms_b) = timeit(lambda: ours(sb, f), repeat=5, key="ours")
     from impmob_uq.solver import HAVE_FUSED as linalg_numba
 
     t_np, (psd_np, _) = timeit(lambda: ours(sb, f, compiled=False))
@@ -151,7 +160,10 @@ def main(n_samples=64, n_loop=4):
     print(f"MetOp-size case: {system.carrier.n_modes} flexural + 1 rigid carrier modes, {len(system.units)} units "
           f"with {sum(u.n_modes for u in system.units)} modes, {len(f)} frequencies, {psd_b.shape[-1]} outputs")
     print(f"numba available: {linalg_numba}; BLAS threads pinned to {os.environ['OPENBLAS_NUM_THREADS']}")
-    print(f"ours (batched, {n_samples} samples/call{', fused numba kernel' if linalg_numba else ''}): {per * 1e3:8.3f} ms/sample")
+    print(f"times: CPU time of this thread, min of repeats; load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} cores")
+    print(f"ours (batched, {n_samples} samples/call{', fused numba kernel' if linalg_numba else ''}): {per * 1e3:8.3f} ms/sample "
+          f"(wall clock {WALL['ours'] / n_samples * 1e3:.3f})")
     print(f"ours (pure numpy path)            : {t_np / n_samples * 1e3:8.3f} ms/sample "
           f"(max rel diff to default {err_np:.1e})")
     print(f"per-frequency loop                : {t_loop * 1e3:8.3f} ms/sample  ratio {t_loop / per:6.1f}x "
