@@ -16,6 +16,7 @@ import pytest
 
 pytest.importorskip("pyNastran")
 
+from impmob_uq.errors import InputError
 from impmob_uq.fe.calculix import parse_dat, run_ccx
 from impmob_uq.fe.nastran_bdf import BdfCardError, convert_bdf
 
@@ -182,3 +183,42 @@ def test_offset_stiffener_on_a_shell_strip_is_the_composite_beam(tmp_path):
     f_eb = 1.8751**2 / (2 * np.pi) * np.sqrt(ei / (2700 * tp * b + RHO * A_BAR))
     assert f_eb == pytest.approx(10.278, abs=1e-3)
     assert _freqs(conv, 2)[0] == pytest.approx(f_eb, rel=0.005)
+
+
+# --------------------------------------------------------------------------- RBE3 with UM
+@needs_ccx
+def test_rbe3_um_moves_the_dependency_off_a_held_reference(tmp_path):
+    """RBE3 with reference grid 3 midway between grids 1 and 2 (weights 1, components 123), UM =
+    grid 1 123, and the reference held (SPC 123): its motion, the average of 1 and 2, is zero, so
+    u1 = -u2. With 2 kg on grid 1, 3 kg on grid 2 and grounded springs on grid 2 (1e4 N/m along
+    x, 4e4 N/m along y and z): sqrt(k / (m1 + m2)) / (2 pi) = 7.118 Hz (x) and 14.235 Hz (y, z,
+    twice), to 1e-4. Without UM the held reference would be the RBE3's dependent."""
+    bulk = """
+    GRID,1,,-0.1,0.,0.
+    GRID,2,,0.1,0.,0.
+    GRID,3,,0.,0.,0.
+    RBE3,10,,3,123,1.,123,1,2
+    ,UM,1,123
+    CONM2,21,1,,2.
+    CONM2,22,2,,3.
+    CELAS2,31,1.e4,2,1
+    CELAS2,32,4.e4,2,2
+    CELAS2,33,4.e4,2,3
+    SPC1,1,123,3
+    """
+    conv = convert_bdf(_deck(tmp_path, textwrap.dedent(bulk) + _ballast()), tmp_path, units="m-N-s")
+    assert any("UM" in n for n in conv.notes)
+    f = _freqs(conv, 3)
+    np.testing.assert_allclose(f, np.sqrt(np.array([1e4, 4e4, 4e4]) / 5.0) / (2 * np.pi), rtol=1e-4)
+
+
+def test_rbe3_um_with_wrong_components_refused(tmp_path):
+    bulk = """
+    GRID,1,,-0.1,0.,0.
+    GRID,2,,0.1,0.,0.
+    GRID,3,,0.,0.,0.
+    RBE3,10,,3,123,1.,123,1,2
+    ,UM,1,12
+    """
+    with pytest.raises(InputError, match="UM components"):
+        convert_bdf(_deck(tmp_path, bulk, ""), tmp_path, units="m-N-s")

@@ -62,7 +62,9 @@ RBE2                ``*RIGID BODY`` (REF NODE = independent grid) when CM holds 
 RBE3                ``*EQUATION``: the reference translations (REFC 1, 2, 3) are the rows of
                     the weighted least-squares rigid fit of the dependent translations
                     (Nastran's RBE3 definition); zero-stiffness SPRING1s make the reference a
-                    node of an element (CalculiX's matrix pattern; an interface point).
+                    node of an element (CalculiX's matrix pattern; an interface point). UM
+                    (translations, REFC within 123): the same equations solved for the UM
+                    components.
 SPC / SPC1 / SPCADD ``*BOUNDARY`` for the set the case control selects (enforced values
                     are modal-analysis zeros).
 MAT1                ``*ELASTIC`` (E, nu; G from them), ``*DENSITY``; as a ply: engineering
@@ -1011,8 +1013,10 @@ class _Converter:
     def _rbe3(self, eid, r) -> None:
         ref = int(r.refgrid)
         refc = _components(r.refc)
-        if r.Gmi:
-            raise BdfCardError(f"RBE3 {eid}: UM grids are not converted")
+        um = [(int(g), int(ch)) for g, c in zip(r.Gmi or [], r.Cmi or []) for ch in _components(c)]
+        if um and (set(refc) - set("123") or any(c > 3 for _, c in um)):
+            raise BdfCardError(f"RBE3 {eid}: UM components {um} with REFC = {refc}; the converter takes UM with "
+                               "translations only and REFC within 123")
         x0 = self.pos(ref)
         rows = []  # (node, comp, weight)
         for wt, comp, nodes in zip(r.weights, r.comps, r.Gijs):
@@ -1047,6 +1051,9 @@ class _Converter:
         self.rbe3_of_ref[ref] = eid
         self.rbe3_fit[eid] = (ref, x0, rows, fit)
         self._pattern_springs(ref)  # the reference is then a node of an element (an interface point)
+        if um:
+            self._rbe3_um(eid, ref, needed, um, rows, fit)
+            return
         for c in needed:
             if c > 3:
                 continue
@@ -1054,6 +1061,36 @@ class _Converter:
         if set(refc) - set("123"):
             self._note_once("RBE3 REFC rotations: the reference grid has no rotations in CalculiX; a CONM2 on it gets "
                             "its rotations from the same rigid fit")
+
+    def _rbe3_um(self, eid, ref, needed, um, rows, fit) -> None:
+        """The RBE3 equations solved for the UM components instead of the reference's (the same
+        constraints, other eliminated DOFs: the reference may then be held or loaded)."""
+        dofs = [(ref, c) for c in needed] + [(n, c) for n, c, _ in rows]
+        index = {}
+        for k, d in enumerate(dofs):
+            index.setdefault(d, k)
+        eqs = np.zeros((len(needed), len(dofs)))
+        for i, c in enumerate(needed):
+            eqs[i, index[(ref, c)]] += 1.0
+            for k, ((n, cc, _), a) in enumerate(zip(rows, np.eye(6)[c - 1] @ fit)):
+                eqs[i, index[(n, cc)]] -= a
+        if len(um) != len(needed) or any(d not in index for d in um):
+            raise InputError(f"RBE3 {eid}: UM components {um}; expected {len(needed)} components (as many as REFC "
+                             f"{''.join(map(str, needed))}) of its dependent grids")
+        cols = [index[d] for d in um]
+        try:
+            solved = np.linalg.solve(eqs[:, cols], eqs)
+        except np.linalg.LinAlgError:
+            raise InputError(f"RBE3 {eid}: the UM components {um} cannot replace the reference's (singular)") from None
+        big = np.max(np.abs(solved))
+        for i, (g, c) in enumerate(um):
+            terms = [(g, c, 1.0)]
+            for k, d in enumerate(dofs):
+                if k != cols[i] and abs(solved[i, k]) > 1e-12 * big and index[d] == k:
+                    terms.append((d[0], d[1], float(solved[i, k])))
+            self.equations.append(_equation_lines(terms))
+        self._note_once("RBE3 with UM: its equations are solved for the UM components (the reference is then "
+                        "independent)")
 
     def _fit_equation(self, node, comp, row6, rows, fit) -> None:
         coef = row6 @ fit
