@@ -222,3 +222,28 @@ def test_rbe3_um_with_wrong_components_refused(tmp_path):
     """
     with pytest.raises(InputError, match="UM components"):
         convert_bdf(_deck(tmp_path, bulk, ""), tmp_path, units="m-N-s")
+
+
+# --------------------------------------------------------------------------- CBUSH on a CD grid
+@needs_ccx
+def test_cbush_on_a_grid_with_a_rotated_cd(tmp_path):
+    """A grounded CBUSH (CID 0: basic axes; K1, K2, K3 = 1e4, 4e4, 9e4 N/m) on a grid whose
+    displacement frame CD is a CORD2R turned 30 degrees about z, carrying 1 kg: the bush acts
+    along its element axes whatever the CD, so sqrt(K_i / m) / (2 pi) = 15.92, 31.83, 47.75 Hz
+    to 1e-5 (before, a bush on a CD grid was refused). A partial SPC in that CD (a *TRANSFORM)
+    on the bush's grid is refused."""
+    c, s = np.cos(np.radians(30)), np.sin(np.radians(30))
+    bulk = f"""
+    CORD2R,5,,0.,0.,0.,0.,0.,1.
+    ,{c},{s},0.
+    GRID,1,,0.,0.,0.,5
+    CBUSH,10,11,1,,,,,0
+    PBUSH,11,K,1.e4,4.e4,9.e4
+    CONM2,20,1,,1.
+    """
+    conv = convert_bdf(_deck(tmp_path / "a", textwrap.dedent(bulk) + _ballast(), ""), tmp_path / "a",
+                       units="m-N-s")
+    f = _freqs(conv, 3)
+    np.testing.assert_allclose(f, np.sqrt([1e4, 4e4, 9e4]) / (2 * np.pi), rtol=1e-5)
+    with pytest.raises(BdfCardError, match="CBUSH and a partial SPC"):
+        convert_bdf(_deck(tmp_path / "b", textwrap.dedent(bulk) + "SPC1,1,1,1\n"), tmp_path / "b", units="m-N-s")

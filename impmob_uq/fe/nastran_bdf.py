@@ -18,7 +18,7 @@ Nastran             CalculiX
 GRID (CP, CD, PS)   ``*NODE`` at the basic-frame position; PS -> ``*BOUNDARY``. The CD
                     frame is the frame of SPC components: a node with a partial SPC in a
                     non-basic CD gets a ``*TRANSFORM`` (TYPE=R, the CD axes at the node).
-                    Springs and bushes on a node with a non-basic CD are refused. Results
+                    CELAS springs on a node with a non-basic CD are refused. Results
                     (``*NODE PRINT``) stay in the basic frame for every other node.
 CQUAD4 / CTRIA3     S4 / S3 (never S4R: it hourglasses). Element thicknesses T1..Ti equal.
 PSHELL              ``*SHELL SECTION`` (thickness); NSM added to the section's density. With
@@ -52,7 +52,8 @@ CELAS1 / CELAS2     SPRING2 (SPRING1 when grounded). Rotational components 4..6:
                     (its translations are the body's rotations); elsewhere refused (springs
                     on rotations of beam and shell nodes do not act in CalculiX, measured).
 CBUSH               one SPRING2/SPRING1 per non-zero K1..K6 when the element axes are the
-                    basic axes (up to order and sign); K4..K6 as for CELAS.
+                    basic axes (up to order and sign), on grids of any CD (not with a
+                    partial SPC in it); K4..K6 as for CELAS.
 CONM2               a MASS element on the grid (no offset, no inertia); otherwise a rigid
                     cluster of six point masses with the same mass, centre of gravity and
                     inertia tensor, tied to the grid's rigid element (RBE2 -> the rigid
@@ -365,6 +366,7 @@ class _Converter:
         self._elsets: set[str] = set()
         self.pattern_nodes: set[int] = set()
         self.laminate_nodes: set[int] = set()  # grids of stacked ply shells
+        self.bush_nodes: set[int] = set()  # grids of CBUSH springs
         self.rbe2_rot: dict[int, int] = {}  # RBE2 eid -> its rotation node, made early for a rotational spring
         self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
         self.orientations: dict[tuple, str] = {}  # (a, b) -> name
@@ -873,6 +875,11 @@ class _Converter:
 
     def _spring(self, eid, na, ca, nb, cb, k_si, what) -> None:
         for n in (na, nb):
+            if what == "CBUSH" and n:
+                # a bush acts along its element axes, whatever the grids' CD: fine unless a *TRANSFORM
+                # (a partial SPC in that CD) turns the node's DOFs in CalculiX (checked in constraints)
+                self.bush_nodes.add(n)
+                continue
             if n and self.cd(n):
                 raise BdfCardError(f"{what} {eid}: GRID {n} has a displacement frame CD = {self.cd(n)}; springs on "
                                    "grids with a non-basic CD are not converted")
@@ -948,7 +955,7 @@ class _Converter:
         (a rotational spring there is exact: measured sqrt(k/J) to 7 digits). (0, 0) for ground."""
         if not grid:
             return 0, 0
-        if self.cd(grid):
+        if self.cd(grid) and what != "CBUSH":
             raise BdfCardError(f"{what} {eid}: GRID {grid} has a displacement frame CD = {self.cd(grid)}; springs on "
                                "grids with a non-basic CD are not converted")
         rbe = self.rbe2_of_grid.get(grid)
@@ -1222,6 +1229,10 @@ class _Converter:
             trans = [c for c in comps if c in "123"]
             rots = [c for c in comps if c in "456"]
             if cd and 0 < len(trans) < 3:
+                if nid in self.bush_nodes:
+                    raise BdfCardError(f"GRID {nid}: a CBUSH and a partial SPC {trans} in its CD frame {cd} (a "
+                                       "*TRANSFORM turns the node's DOFs, the bush's springs act on basic ones); not "
+                                       "converted")
                 ax = _local_axes(self.m.coords[cd], self.m.nodes[nid].get_position())
                 transforms.append(f"*NSET, NSET=TR{nid}\n{nid}\n*TRANSFORM, NSET=TR{nid}, TYPE=R\n"
                                   + ", ".join(_fmt(v) for v in np.hstack([ax[0], ax[1]])))
