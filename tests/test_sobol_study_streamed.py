@@ -171,7 +171,8 @@ def test_streamed_keys_in_the_wrong_place_are_refused():
     and a non-boolean streamed: each an InputError naming the field."""
     with pytest.raises(InputError, match=r"sampling\.sobol\.blocks_per_chunk.*only used with streamed"):
         load_study(_study_text(extra="blocks_per_chunk = 4\n"))
-    mc = _study_text().replace("[sampling.sobol]", "[sampling.monte_carlo]\nn = 64\nstreamed = true\n\n[sampling.sobol]")
+    mc = _study_text().replace("[sampling.sobol]",
+                               "[sampling.monte_carlo]\nn = 64\nstreamed = true\n\n[sampling.sobol]")
     with pytest.raises(InputError, match=r"sampling\.monte_carlo.*streamed"):
         load_study(mc)
     with pytest.raises(InputError, match=r"sampling\.sobol\.streamed.*true or false"):
