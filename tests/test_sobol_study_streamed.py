@@ -64,14 +64,23 @@ def _assert_same_bits(a, b):
             assert key not in b.tables
 
 
-@pytest.mark.parametrize("second, replicates", [(True, 3), (False, 1)], ids=["second_order_replicates", "bootstrap"])
-def test_streamed_tables_equal_the_in_memory_path(second, replicates):
+@pytest.mark.parametrize("second, replicates, grouped", [(True, 3, False), (False, 1, False), (True, 1, True)],
+                         ids=["second_order_replicates", "bootstrap", "groups"])
+def test_streamed_tables_equal_the_in_memory_path(second, replicates, grouped):
     """sobol_rms (S1, ST, half-widths, flags of every channel), sobol_bands (every 1/3-octave band
     of every interface channel), sobol_second_order (S2 of every unit acceleration) and
     sobol_convergence (N = 16, 32): equal to the in-memory tables to 1e-12; the per-sample tables
-    are not written, and the note and the manifest say so."""
-    ref = run_study(load_study(_study_text(second=second, replicates=replicates)), quiet=True)
-    got = run_study(load_study(_study_text(second=second, replicates=replicates, streamed=True)), quiet=True)
+    are not written, and the note and the manifest say so. Also for group indices (the unit
+    frequency factors in groups named by their unit)."""
+
+    def text(**kw):
+        t = _study_text(second=second, replicates=replicates, **kw)
+        return t.replace('name = "{unit}.f1"\n', 'name = "{unit}.f1"\ngroup = "{unit}"\n', 1) if grouped else t
+
+    ref = run_study(load_study(text()), quiet=True)
+    got = run_study(load_study(text(streamed=True)), quiet=True)
+    if grouped:
+        assert "BOX-A" in set(ref.tables["sobol_rms"]["parameter"])
     expected = {"sobol_rms", "sobol_bands", "sobol_convergence"} | ({"sobol_second_order"} if second else set())
     assert expected <= set(ref.tables)
     for key in sorted(expected) + ["summary"]:
