@@ -225,3 +225,25 @@ def test_cli_runs_the_million_study_with_a_small_n(tmp_path, capsys):
     report = (folder / "report.md").read_text()
     assert "samples_rms_sobol.csv are not written" in report
     assert not (tmp_path / ".metop_panel_sobol_million.chunks").exists()
+
+
+def test_preflight_of_the_million_study_counts_chunks_not_rows():
+    """The streamed preflight of the 999,424-row study: the chunks in flight (2 workers x 2 chunks
+    of 3,904 rows, the workers' interpreters counted as 250 MB each) and the Sobol' sums (45 MB):
+    0.70 GiB, under 1 GiB (the measured run: about 1.1 GB of processes); the in-memory estimate of
+    the same design is 2.9 GiB (the design and every row's outputs), over 2 GiB."""
+    from dataclasses import replace
+
+    from impmob_uq.runner import RunContext, check_backend, estimate_run
+    from impmob_uq.study.run import _reduction
+    from impmob_uq.study.sobol_streamed import streamed_preflight
+
+    st = load_study(ROOT / "studies" / "metop_panel_sobol_million.toml")
+    d = st.designs["sobol"]
+    ctx = RunContext(st.system, st.bindings(), st.f_hz, _reduction(st, "sobol"))
+    est = streamed_preflight(st, d, ctx, check_backend("loky", 2, None), None)
+    assert 0.3 * 2**30 < est.memory_bytes < 2**30
+    assert est.memory_parts["Sobol' sums"] < 64 * 2**20
+    in_memory = estimate_run(ctx, d.expected_rows(st.space), chunk_size=st.run.chunk_size, n_jobs=2, store=False)
+    assert in_memory.memory_bytes > 2 * 2**30
+    assert replace(d, streamed=False).expected_rows(st.space) == 999_424
