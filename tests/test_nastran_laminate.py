@@ -352,3 +352,23 @@ def test_tilted_laminate_plate_is_the_flat_one(tmp_path):
     assert tri.element_counts == {"S3": 3 * 2 * 16 * 12}
     assert tri.mass_kg == pytest.approx(flat.mass_kg, rel=1e-12)
     assert np.all(_freqs(tri, 2) > f_flat[:2])  # it runs; S3 is far too stiff (see the docstring)
+
+
+def test_ply_materials_from_mat8_and_mat1(tmp_path):
+    """MAT8 -> E1, E2, E3 = E2, NU12, nu13 = nu23 = 0, G12, G13 = G1Z, G23 = G2Z (pyNastran reads a
+    blank G1Z/G2Z as 1e8: then G12); MAT1 -> E, E, E, nu, 0, 0, G, G, G with G = E / (2 (1 + nu));
+    in mm-N-t the moduli scale by 1e6 (MPa -> Pa) and the density by 1e12 (t/mm^3 -> kg/m^3)."""
+    from impmob_uq.fe.nastran_bdf import read_bdf, unit_system
+    from impmob_uq.fe.nastran_laminate import ply_material
+
+    p = _deck(tmp_path, "MAT8,8,1.4e5,1.e4,0.3,5.e3,,,1.6-9\nMAT8,9,1.,1.,0.,1.,400.,200.,5.-11\n"
+                        "MAT1,1,7.e4,,0.33,2.7-9", "")
+    m = read_bdf(p)
+    us = unit_system("mm-N-t")
+    ply = ply_material(m.materials[8], us.stress_pa, us.density_kg_m3)
+    assert (ply.e1, ply.e2, ply.e3, ply.nu12, ply.nu13, ply.nu23) == pytest.approx((1.4e11, 1e10, 1e10, 0.3, 0, 0))
+    assert (ply.g12, ply.g13, ply.g23, ply.rho) == pytest.approx((5e9, 5e9, 5e9, 1600.0))
+    core = ply_material(m.materials[9], us.stress_pa, us.density_kg_m3)
+    assert (core.g13, core.g23, core.rho) == pytest.approx((4e8, 2e8, 50.0))
+    iso = ply_material(m.materials[1], us.stress_pa, us.density_kg_m3)
+    assert (iso.e1, iso.e3, iso.nu12, iso.nu23, iso.g23) == pytest.approx((7e10, 7e10, 0.33, 0.0, 7e10 / 2.66))
