@@ -224,6 +224,8 @@ def test_cli_runs_the_million_study_with_a_small_n(tmp_path, capsys):
     assert len(s2) == 8 * 60 * 59 // 2  # every pair j < l of every unit's interface acceleration
     report = (folder / "report.md").read_text()
     assert "samples_rms_sobol.csv are not written" in report
+    # and the Sobol' section itself says where its indices come from
+    assert "The design was streamed (32 base blocks per chunk)" in report
     assert not (tmp_path / ".metop_panel_sobol_million.chunks").exists()
 
 

@@ -751,9 +751,17 @@ class _Builder:
         if "ST" not in s:
             self.note(" ".join(map(str, s.iloc[:, 0])))
             return
-        intervals = [n for n in self.res.manifest().get("notes", []) if str(n).startswith("Sobol' intervals")]
+        manifest = self.res.manifest()
+        intervals = [n for n in manifest.get("notes", []) if str(n).startswith("Sobol' intervals")]
+        design = manifest.get("designs", {}).get("sobol", {})
+        streamed = ""
+        if design.get("streamed"):
+            streamed = (f" The design was streamed ({design.get('blocks_per_chunk')} base blocks per chunk): the "
+                        f"indices come from sums accumulated chunk by chunk; {', '.join(design.get('not_written', []))} "
+                        "are not written.")
         self.add(_Para((intervals[0] + " " if intervals else "")
-                       + "S1: first-order index, ST: total index; ± the half-width of the confidence interval."))
+                       + "S1: first-order index, ST: total index; ± the half-width of the confidence interval."
+                       + streamed))
         out_col = _plots._col(s, "channel", "output")
         for unit in units:
             chans = [c for c in dict.fromkeys(s[out_col].astype(str))
