@@ -206,7 +206,8 @@ class Study(StudyIdentity):
     def describe(self) -> str:
         """A few lines for ``impmob-uq validate``."""
         units = ", ".join(f"{u.name} ({u.n_modes} mode{'s' if u.n_modes != 1 else ''})" for u in self.system.units)
-        runs = ", ".join(f"{k} {d.method} n={d.n}: {r} runs" for (k, d), r in
+        runs = ", ".join(f"{k} {d.method} n={d.n}: {r} runs{' (streamed)' if getattr(d, 'streamed', False) else ''}"
+                         for (k, d), r in
                          zip(self.designs.items(), self.expected_runs().values()))
         lines = [
             f"study {self.info.name!r} ({self.file_name}, sha256 {self.sha256[:12]})",
