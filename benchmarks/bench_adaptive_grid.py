@@ -1,12 +1,32 @@
-"""Adaptive analysis grid against the fixed log grid on the shipped uq studies (issue 15 item 3).
+"""Adaptive analysis grid against each shipped study's fixed grid and a fine grid (issue 15 item 3).
 
-For each study (nominal system): the points of the adaptive grid
-(:func:`impmob_uq.solver.adaptive_frequency_grid`, rms tolerance 1e-3, third-octave band mean
-squares 1e-2) and of the fixed grid, the largest relative rms error of a channel on each and
-the largest third-octave band error, against a 30000-point log grid (the oracle: 0.015 % steps),
-and the fewest log points that meet the rms tolerance alone. The acoustic study is left out by
-default (its reference solve takes minutes): pass its name to include it.
-Run:  python benchmarks/bench_adaptive_grid.py [study ...]
+For every shipped study (studies/*.toml, studies/*/*.toml): the adaptive grid
+(:meth:`impmob_uq.study.config_system.FrequencySettings.adaptive`: the study's defaults,
+placement "auto", rms tolerance 1e-3 on the nominal and 16 pilot samples, 16 held-out check
+samples; at most 2000 points) and the study's own
+fixed grid, against a fine log grid (30000 points, 0.015 % steps: its error is below 1e-8):
+
+* ``fixed``, ``adaptive``: points; ``/fixed`` and ``/1200`` the ratios to the study's grid and
+  to the issue's 1200-point grid;
+* ``est``: the grid's rms error estimate (largest relative rms error of a channel over the
+  pilot rows, against its 12000-point reference); ``true``: the same against the fine grid;
+* ``check``: the grid's own out-of-sample estimate (largest rms error of its 16 check samples);
+* ``held max``, ``>est``: over held-out samples of the design (uniform draws, a third seed) the
+  largest rms error and the fraction of samples whose error exceeds ``est``; ``fixed held``:
+  the fixed grid's largest error over the held-out samples (the nominal for studies without
+  parameters);
+* ``band est``, ``band true``: the third-octave band error (relative to max(band, 1 % of the
+  channel's total)) estimated and against the fine grid, pilot rows; ``fixed band``: the fixed
+  grid's, same rows;
+* ``pl``: the placement "auto" chose (p: peaks, l: log); ``nom``: points of the adaptive grid
+  of the nominal alone (``pilot_samples = 0``); ``s``: wall time of the adaptive grid.
+
+Studies of the other kinds have no ``[frequency]``: ``two_dof`` is the paper's Fig. 3 case
+(alpha = 0.5, lambda = 2, xi = 0.05, f1 = 100 Hz) on its FRF grid (2001 log points over
+Omega 0.1-10); ``metop_panel_fe`` is the panel carrier of its committed results
+(results/metop_panel_fe/metop_panel_carrier.json) with the eight units, residual on, on the
+CalculiX grid of that folder. One core, BLAS on one thread.
+Run:  python benchmarks/bench_adaptive_grid.py [study ...] [--held N]
 """
 
 import os
@@ -14,48 +34,146 @@ import os
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
 
-import numpy as np  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from impmob_uq.physics.grid import adaptive_grid  # noqa: E402
-from impmob_uq.physics.spectral import band_mean_square, octave_bands, rms  # noqa: E402
-from impmob_uq.solver import adaptive_frequency_grid, solve  # noqa: E402
-from impmob_uq.study.config import load_study  # noqa: E402
+from impmob_uq.physics.spectral import band_mean_square, octave_bands, rms
+from impmob_uq.solver import solve
+from impmob_uq.study.config import load_study
+from impmob_uq.study.config_system import FrequencySettings
 
-STUDIES = Path(__file__).resolve().parents[1] / "studies"
-DEFAULT = ("quick", "metop_panel_uq", "metop_panel_uq_plate", "metop_panel_equipment")
-
-
-def errors(system, f, ref_rms, ref_bands, bands):
-    psd = solve(system, f, check_truncation=False).psd
-    e = float(np.max(np.abs(rms(f, psd, axis=-2) / ref_rms - 1)))
-    b = band_mean_square(f, psd, bands, axis=-2)
-    be = float(np.max(np.abs(b - ref_bands) / np.maximum(ref_bands, 1e-2 * ref_rms[None] ** 2)))
-    return e, be
+ROOT = Path(__file__).resolve().parents[1]
+STUDIES = ROOT / "studies"
+ALL = ("quick", "metop_panel_uq", "metop_panel_uq_plate", "metop_panel_equipment", "bus_bdf/bus_bdf",
+       "two_dof", "metop_panel_fe/metop_panel_fe", "metop_panel_acoustic")
+FINE = 30000
+HELD_SEED = 7
+MAX_POINTS = 2000
 
 
-def main(names=DEFAULT):
-    print(f"{'study':<24} {'adaptive':>8} {'rms err':>8} {'band err':>8} | {'fixed':>6} {'rms err':>8} "
-          f"{'band err':>8} | {'log n for rms 1e-3':>18}")
+def _solve(system, f):
+    """PSDs in slices of the grid (memory of a batched solve grows with samples x frequencies)."""
+    n = int(np.prod(system.carrier.natural_frequency_hz.shape[:-1]))
+    step = max(64, 4096 // max(n, 1))
+    return np.concatenate([solve(system, f[i:i + step], check_truncation=False).psd for i in range(0, f.size, step)],
+                          axis=-2)
+
+
+def _rows(systems, f):
+    return np.concatenate([_solve(s, f).reshape((-1, f.size) + _solve(s, f[:2]).shape[-1:]) for s in systems])
+
+
+def _errors(f, p, f_ref, p_ref, bands):
+    """Per row: largest relative rms error and band error (relative to max(band, 1 % total))."""
+    e = np.max(np.abs(rms(f, p, axis=-2) / rms(f_ref, p_ref, axis=-2) - 1), axis=-1)
+    if bands is None:
+        return e, np.zeros_like(e)
+    ref_b, got_b = band_mean_square(f_ref, p_ref, bands, axis=-2), band_mean_square(f, p, bands, axis=-2)
+    ms = np.trapezoid(p_ref, f_ref, axis=-2)[:, None]
+    return e, np.max(np.abs(got_b - ref_b) / np.maximum(ref_b, 1e-2 * ms), axis=(1, 2))
+
+
+def _other_kind(name):
+    """(system, fixed grid, FrequencySettings) of the two_dof and metop_panel_fe studies."""
+    from impmob_uq.io.carrier_file import read_carrier
+    from impmob_uq.model import Carrier, CoupledSystem, EquipmentUnit, Excitation
+    from impmob_uq.spectra import FlatSpectrum
+
+    if name == "two_dof":
+        st = load_study(STUDIES / "two_dof.toml")
+        fc = st.settings.frf_case
+        m1, f1 = 10.0, 100.0
+        xi1, xi2 = st.settings.damping1, st.settings.damping2
+        m2, f2 = fc.mass_ratio * m1, fc.frequency_ratio * f1
+        k1 = m1 * (2 * np.pi * f1) ** 2
+        car = Carrier(natural_frequency_hz=[f1], damping=[xi1], mode_shapes=[[1 / np.sqrt(m1)]],
+                      participation=[[np.sqrt(m1)]], rigid_shapes=[[1.0]], mass_kg=m1, static_compliance=[[1 / k1]],
+                      dof_labels=["p"])
+        system = CoupledSystem(car, [EquipmentUnit.from_modes("L", "p", [(f2, m2, xi2)])],
+                               Excitation.base(FlatSpectrum()), use_residual=True)
+        fixed = f1 * np.geomspace(fc.omega_min, fc.omega_max, fc.omega_count)
+        return system, fixed, FrequencySettings(float(fixed[0]), float(fixed[-1]), MAX_POINTS, "adaptive",
+                                                pilot_samples=0)
+    st = load_study(STUDIES / f"{name}.toml")
+    folder = ROOT / "results" / "metop_panel_fe"
+    carrier, _ = read_carrier(folder / "metop_panel_carrier.json")
+    system = CoupledSystem(carrier, list(st.units), Excitation.base(FlatSpectrum(), "z"), use_residual=True)
+    fixed = pd.read_csv(folder / "calculix_coupled_frf.csv")["f_hz"].to_numpy(dtype=float)
+    an = st.analysis
+    return system, fixed, FrequencySettings(an.f_min_hz, an.f_max_hz, MAX_POINTS, "adaptive", pilot_samples=0)
+
+
+def study_row(name, n_held=32, fine_points=FINE):
+    """One row of the table (a dict)."""
+    if name in ("two_dof", "metop_panel_fe/metop_panel_fe"):
+        system, fixed, fr = _other_kind(name)
+        space = targets = None
+    else:
+        st = load_study(STUDIES / f"{name}.toml")
+        system, fixed = st.system, np.asarray(st.f_hz)
+        space, targets = st.space, st.parameter_targets
+        fr = replace(st.frequency, spacing="adaptive", points=MAX_POINTS)
+    t = time.perf_counter()
+    g = fr.adaptive(system, space, targets)
+    seconds = time.perf_counter() - t
+    n_nom = replace(fr, pilot_samples=0, check_samples=0).adaptive(system, space, targets).f_hz.size
+    pilot = fr.pilot(system, space, targets)
+    held = None
+    if space is not None and n_held:
+        from impmob_uq.uq.apply import apply_samples
+
+        unit = np.random.default_rng(HELD_SEED).random((n_held, space.dimension))
+        held = apply_samples(system, st.bindings(), space.transform(unit))[0]
+    bands = octave_bands(fr.min_hz, fr.max_hz, 3)
+    fine = np.geomspace(fr.min_hz, fr.max_hz, fine_points)
+    rows = [system] + ([] if pilot is None else [pilot])
+    p_fine = _rows(rows, fine)
+    e, b = _errors(g.f_hz, _rows(rows, g.f_hz), fine, p_fine, bands)
+    # the fixed grid may not span the adaptive range exactly (CalculiX's grid): its own fine grid
+    fine_x = np.geomspace(fixed[0], fixed[-1], fine_points)
+    bands_x = octave_bands(fixed[0], fixed[-1], 3)
+    ex, bx = _errors(fixed, _rows(rows, fixed), fine_x, _rows(rows, fine_x), bands_x)
+    out = {"study": name, "fixed": int(fixed.size), "adaptive": int(g.f_hz.size),
+           "per_fixed": g.f_hz.size / fixed.size, "per_1200": g.f_hz.size / 1200, "est": g.rms_error,
+           "true": float(e.max()), "held_max": np.nan, "over_est": np.nan, "fixed_held": float(ex.max()),
+           "band_est": g.band_error, "band_true": float(b.max()), "fixed_band": float(bx.max()),
+           "nominal_only": n_nom, "placement": g.placement, "check": g.check_rms_error, "seconds": seconds,
+           "pilot_rows": g.n_rows}
+    if held is not None:
+        ph = _solve(held, fine)
+        eh, _ = _errors(g.f_hz, _solve(held, g.f_hz), fine, ph, None)
+        exh, _ = _errors(fixed, _solve(held, fixed), fine, ph, None)
+        out.update(held_max=float(eh.max()), over_est=float(np.mean(eh > g.rms_error)), fixed_held=float(exh.max()),
+                   held_p95=float(np.quantile(eh, 0.95)))
+    return out
+
+
+def main(names=ALL, n_held=32):
+    head = (f"{'study':<32} {'fixed':>5} {'adapt':>5} {'/fixed':>6} {'/1200':>5} {'est':>7} {'true':>7} "
+            f"{'check':>7} {'held max':>8} {'>est':>5} {'fixed held':>10} {'band est':>8} {'band true':>9} "
+            f"{'fixed band':>10} {'pl':>2} {'nom':>4} {'s':>6}")
+    print(head, flush=True)
     rows = []
     for name in names:
-        st = load_study(STUDIES / f"{name}.toml")
-        s, fr = st.system, st.frequency
-        fine = np.geomspace(fr.min_hz, fr.max_hz, 30000)
-        bands = octave_bands(fr.min_hz, fr.max_hz, 3)
-        pf = solve(s, fine, check_truncation=False).psd
-        ref_rms, ref_b = rms(fine, pf, axis=-2), band_mean_square(fine, pf, bands, axis=-2)
-        g = adaptive_frequency_grid(s, fr.min_hz, fr.max_hz)
-        ea, ba = errors(s, g.f_hz, ref_rms, ref_b, bands)
-        ex, bx = errors(s, st.f_hz, ref_rms, ref_b, bands)
-        n_rms = adaptive_grid(lambda f, s=s: solve(s, f, check_truncation=False).psd, fr.min_hz, fr.max_hz).f_hz.size
-        print(f"{name:<24} {g.f_hz.size:8d} {ea:8.1e} {ba:8.1e} | {st.f_hz.size:6d} {ex:8.1e} {bx:8.1e} | {n_rms:18d}")
-        rows.append(dict(study=name, adaptive=g.f_hz.size, rms_err=ea, band_err=ba, fixed=st.f_hz.size,
-                         fixed_rms_err=ex, fixed_band_err=bx, log_points_rms=n_rms))
+        acoustic = "acoustic" in name  # ~3 ms per frequency: fewer held-out samples, a coarser fine grid
+        r = study_row(name, n_held=min(n_held, 4) if acoustic else n_held, fine_points=16000 if acoustic else FINE)
+        rows.append(r)
+        print(f"{r['study']:<32} {r['fixed']:5d} {r['adaptive']:5d} {r['per_fixed']:6.2f} {r['per_1200']:5.2f} "
+              f"{r['est']:7.1e} {r['true']:7.1e} {r['check']:7.1e} {r['held_max']:8.1e} {r['over_est']:5.2f} "
+              f"{r['fixed_held']:10.1e} {r['band_est']:8.1e} {r['band_true']:9.1e} {r['fixed_band']:10.1e} "
+              f"{r['placement'][0]:>2} {r['nominal_only']:4d} {r['seconds']:6.1f}",
+              flush=True)
     return rows
 
 
 if __name__ == "__main__":
-    main(tuple(sys.argv[1:]) or DEFAULT)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("studies", nargs="*", default=list(ALL))
+    ap.add_argument("--held", type=int, default=32, help="held-out samples per study (default 32)")
+    a = ap.parse_args()
+    main(tuple(a.studies), a.held)
