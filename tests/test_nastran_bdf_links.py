@@ -145,15 +145,52 @@ def test_rotational_celas_and_cbush_on_an_rbe2_grid(tmp_path):
     assert f[0] == pytest.approx(10.066, abs=1e-3)
 
 
-def test_rotational_spring_off_an_rbe2_refused(tmp_path):
-    """On a beam grid CalculiX's springs and MPCs on rotations do not act (measured): refused,
-    naming the grid; a spring coupling a rotation with a translation too."""
-    bulk = _beam("CBAR,1,1,1,2,0.,1.,0.\nCELAS1,30,31,2,4\nPELAS,31,2000.", "1")
-    with pytest.raises(BdfCardError, match="GRID 2, which is not on an RBE2"):
+def test_rotational_spring_on_a_grid_without_rotations_refused(tmp_path):
+    """A grid of no shell, beam or RBE2 has no rotation in CalculiX: a rotational spring there is
+    refused, naming the grid; a spring coupling a rotation with a translation too."""
+    bulk = _beam("CBAR,1,1,1,2,0.,1.,0.\nGRID,99,,5.,5.,5.\nCONM2,98,99,,1.\nCELAS1,30,31,99,4\nPELAS,31,2000.", "1")
+    with pytest.raises(BdfCardError, match="GRID 99, which has no rotation"):
         convert_bdf(_deck(tmp_path / "a", bulk), tmp_path / "a", units="m-N-s")
     mixed = _beam("CBAR,1,1,1,2,0.,1.,0.\nCELAS1,30,31,2,4,3,1\nPELAS,31,2000.", "1")
     with pytest.raises(BdfCardError, match="couple a rotation with a translation"):
         convert_bdf(_deck(tmp_path / "b", mixed), tmp_path / "b", units="m-N-s")
+
+
+@needs_ccx
+def test_rotational_spring_at_a_beam_tip(tmp_path):
+    """The 40-bar cantilever with a grounded rotational spring at its tip grid about y (CELAS1
+    component 5, k = 5 EI/L; or a CBUSH with K5 = k): bending in the x-z plane solves the
+    Euler-Bernoulli frequency equation with EI w'' + k w' = 0 and w''' = 0 at the tip (roots
+    found here: 11.93, 63.58 Hz), to 0.5 % (measured +0.23, +0.18 %); the x-y plane stays the
+    cantilever frequency 8.382 Hz (0.5 %). The spring acts through a stiff arm on the tip grid
+    (beam rotations take no spring or MPC in CalculiX)."""
+    from scipy.optimize import brentq
+
+    ei = E * I_BAR
+    k = 5.0 * ei / 1.0
+    bars = "\n".join(f"CBAR,{i + 1},1,{i + 1},{i + 2},0.,1.,0." for i in range(N_BARS))
+    celas = convert_bdf(_deck(tmp_path / "c", _beam(bars, "1") + f"\nCELAS1,900,901,{N_BARS + 1},5\nPELAS,901,{k}"),
+                        tmp_path / "c", units="m-N-s")
+    bush = convert_bdf(_deck(tmp_path / "b", _beam(bars, "1") + f"\nCBUSH,900,901,{N_BARS + 1},,,,,0\n"
+                                                                 f"PBUSH,901,K,0.,0.,0.,0.,{k},0."),
+                       tmp_path / "b", units="m-N-s")
+    assert any("arm" in n for n in celas.notes)
+
+    def det(b):  # w = C1 (cosh - cos) + C2 (sinh - sin), clamped at x = 0; tip conditions, scaled
+        ch, c, sh, s = np.cosh(b), np.cos(b), np.sinh(b), np.sin(b)
+        m = np.array([[ei * b * b * (ch + c) + k * b * (sh + s), ei * b * b * (sh + s) + k * b * (ch - c)],
+                      [sh - s, ch + c]])
+        return np.linalg.det(m) / ch**2
+
+    grid = np.linspace(0.5, 9.0, 3000)
+    vals = [det(b) for b in grid]
+    roots = [brentq(det, grid[i], grid[i + 1]) for i in range(len(grid) - 1) if vals[i] * vals[i + 1] < 0]
+    ref = np.array(roots[:2]) ** 2 / (2 * np.pi) * np.sqrt(ei / (RHO * A_BAR))
+    assert ref == pytest.approx([11.93, 63.58], abs=0.01)
+    for conv in (celas, bush):
+        f = _freqs(conv, 4)
+        assert f[0] == pytest.approx(_eb(1.8751), rel=0.005)  # x-y plane: no spring
+        np.testing.assert_allclose([f[1], f[3]], ref, rtol=0.005)
 
 
 @needs_ccx

@@ -47,10 +47,13 @@ PBAR(L) PBEAM(L)    RECT, ROD -> CIRC (diameters), TUBE -> PIPE, BOX -> BOX (che
                     node tied by ``*EQUATION`` on the kept translations (element axes); a
                     release of some rotations only is refused. CBEAM SA/SB refused.
 CROD / CONROD       T3D2 with the area (torsion J ignored: trusses carry no torsion).
-CELAS1 / CELAS2     SPRING2 (SPRING1 when grounded). Rotational components 4..6: on a grid of
-                    an RBE2 (CM with 1, 2, 3) only, as a SPRING on the rigid body's ROT NODE
-                    (its translations are the body's rotations); elsewhere refused (springs
-                    on rotations of beam and shell nodes do not act in CalculiX, measured).
+CELAS1 / CELAS2     SPRING2 (SPRING1 when grounded). Rotational components 4..6 (springs and
+                    MPCs on rotations of beam and shell nodes do not act in CalculiX,
+                    measured): on a grid of an RBE2 (CM with 1, 2, 3) a SPRING on the rigid
+                    body's ROT NODE (its translations are the body's rotations); on a shell
+                    or beam grid a stiff massless B32R arm through the grid along the next
+                    basic axis, whose ends' relative motion an ``*EQUATION`` hands to a
+                    helper node that carries the spring; elsewhere refused.
 CBUSH               one SPRING2/SPRING1 per non-zero K1..K6 when the element axes are the
                     basic axes (up to order and sign), on grids of any CD (not with a
                     partial SPC in it); K4..K6 as for CELAS.
@@ -367,6 +370,8 @@ class _Converter:
         self.pattern_nodes: set[int] = set()
         self.laminate_nodes: set[int] = set()  # grids of stacked ply shells
         self.bush_nodes: set[int] = set()  # grids of CBUSH springs
+        self.rot_arms: dict[tuple, int] = {}  # (grid, rotation component) -> helper node of its arm
+        self.extra_boundary: list[str] = []  # *BOUNDARY lines of helper nodes
         self.rbe2_rot: dict[int, int] = {}  # RBE2 eid -> its rotation node, made early for a rotational spring
         self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
         self.orientations: dict[tuple, str] = {}  # (a, b) -> name
@@ -959,16 +964,57 @@ class _Converter:
             raise BdfCardError(f"{what} {eid}: GRID {grid} has a displacement frame CD = {self.cd(grid)}; springs on "
                                "grids with a non-basic CD are not converted")
         rbe = self.rbe2_of_grid.get(grid)
+        if (rbe is None or rbe not in self.rigid_sets) and grid in self.rot_nodes:
+            return self._rotation_arm(grid, comp)
         if rbe is None or rbe not in self.rigid_sets:
             raise BdfCardError(
-                f"{what} {eid}: rotational component {comp} on GRID {grid}, which is not on an RBE2 (CM 123...); "
-                "CalculiX's springs and MPCs on the rotations of beam and shell nodes do not act (measured), so "
-                "rotational springs are converted on RBE2 grids only (the rigid body's rotation node)")
+                f"{what} {eid}: rotational component {comp} on GRID {grid}, which has no rotation in the model (not "
+                "on a shell, beam or RBE2 with CM 123...)")
         if rbe not in self.rbe2_rot:
             self.rbe2_rot[rbe] = self.aux(self.pos(int(self.m.rigid_elements[rbe].gn)))
         self._note_once("rotational CELAS/CBUSH: a SPRING on the rotation node of the grid's RBE2 rigid body "
                         "(its translations are the body's rotations)")
         return self.rbe2_rot[rbe], comp - 3
+
+    def _rotation_arm(self, grid: int, comp: int) -> tuple[int, int]:
+        """(node, DOF c) whose translation c is the rotation ``comp`` of the shell or beam node
+        ``grid``: a stiff massless B32R arm P- grid P+ along the next basic axis b (half-length
+        r), and ``*EQUATION`` 2 r u_H,c = u_P+,c - u_P-,c (c = a x b), H's other DOFs held.
+        (CalculiX's springs and MPCs on the rotations of beam and shell nodes do not act.)"""
+        key = (grid, comp)
+        if key in self.rot_arms:
+            return self.rot_arms[key]
+        a = comp - 4
+        b, c = (a + 1) % 3, (a + 2) % 3
+        xs = np.array(list(self.nodes_out.values()))
+        r = max(0.05 * float(np.linalg.norm(xs.max(axis=0) - xs.min(axis=0))), 1e-3)
+        x0 = self.pos(grid)
+        p_plus, p_minus = self.aux(x0 + r * np.eye(3)[b]), self.aux(x0 - r * np.eye(3)[b])
+        e_link = 1e3 * self._max_modulus()
+        mname = f"LINK_E{e_link:.6g}"
+        if mname not in self.materials:
+            self.materials[mname] = ((mname, 0.0, 1.0), e_link, 0.0, 0.0)
+        for end in (p_minus, p_plus):
+            e = self.take_eid(None)
+            elset = self._unique_elset(f"ARM{e}")
+            mid_node = self.aux(0.5 * (x0 + self.pos(end)))
+            self.blocks.append(f"*ELEMENT, TYPE=B32R, ELSET={elset}\n{e}, {grid}, {mid_node}, {end}")
+            self.blocks.append(f"*BEAM SECTION, ELSET={elset}, MATERIAL={mname}, SECTION=RECT\n{_fmt(r / 2)}, "
+                               f"{_fmt(r / 2)}\n" + ", ".join(_fmt(v) for v in np.eye(3)[a]))
+            self.elem_counts["B32R"] += 1
+        h = self.aux(x0)
+        self.equations.append(_equation_lines([(h, c + 1, 2 * r), (p_plus, c + 1, -1.0), (p_minus, c + 1, 1.0)]))
+        self.extra_boundary += [f"{h}, {d}, {d}" for d in (1, 2, 3) if d != c + 1]
+        self.rot_arms[key] = (h, c + 1)
+        self._note_once("rotational CELAS/CBUSH on a shell or beam grid: a stiff massless B32R arm through the grid "
+                        "turns its rotation into the relative motion of the arm's ends, which an *EQUATION gives to a "
+                        "helper node carrying the spring")
+        return h, c + 1
+
+    def _max_modulus(self) -> float:
+        """Largest modulus of the deck's MAT1/MAT8 [Pa]."""
+        vals = [float(getattr(m, "e", None) or getattr(m, "e11", None) or 0.0) for m in self.m.materials.values()]
+        return max(vals + [1.0]) * self.us.stress_pa
 
     def _bush_axes(self, el, ga, gb) -> np.ndarray:
         cid = el.cid
@@ -1250,6 +1296,7 @@ class _Converter:
                     for c in rots:
                         lines.append(f"{rn}, {int(c) - 3}, {int(c) - 3}")
         self.blocks.extend(transforms)
+        lines += self.extra_boundary
         if lines:
             self.blocks.append("\n".join(["*BOUNDARY"] + lines))
         return {n: "".join(sorted(v)) for n, v in held.items()}
