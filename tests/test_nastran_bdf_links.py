@@ -84,7 +84,7 @@ def test_pin_flags_release_the_rotations(tmp_path):
     """40 CBARs between grids clamped at both ends (123456). With PA = 456 on the first bar its
     end at grid 1 is a hinge: the clamped-pinned beam, (beta L)^2 = 15.418, 36.76 Hz, to 0.5 %
     (measured +0.16 %), in both planes; without pin flags the clamped-clamped 53.34 Hz (22.373)
-    to 0.5 %."""
+    to 0.5 %. (Before, every pin flag was refused.)"""
     def bars(pa):
         return "\n".join(f"CBAR,{i + 1},1,{i + 1},{i + 2},0.,1.,0.\n,{pa if i == 0 else ''}" for i in range(N_BARS))
 
@@ -99,11 +99,36 @@ def test_pin_flags_release_the_rotations(tmp_path):
     np.testing.assert_allclose(fc[:2], _eb(22.373**0.5), rtol=0.005)
 
 
-@pytest.mark.parametrize("pa", ["5", "6", "56", "4", "1"])
-def test_partial_rotation_release_refused(tmp_path, pa):
-    bulk = _beam(f"CBAR,1,1,1,2,0.,1.,0.\n,{pa}", "1")
-    with pytest.raises(BdfCardError, match="PA = "):
-        convert_bdf(_deck(tmp_path, bulk), tmp_path, units="m-N-s")
+@needs_ccx
+def test_partial_pin_flags(tmp_path):
+    """The clamped-clamped 40-bar beam with pin flags on its first bar at grid 1. PA = 5 releases
+    the rotation about the element y axis (v = basic y): the first mode is the clamped-pinned one
+    (36.76 Hz) deflecting along z, the second the clamped-clamped one (53.34 Hz) along y; PA = 6
+    the other way round (0.5 %). Torsion: with PA = 456 the shaft is held at grid 41 only, with
+    PA = 56 at both ends, so its first torsion frequency (the first mode with no translation of
+    the axis) doubles: ratio 2 to 1e-3 (measured 1609.0 / 804.5 Hz). The kept rotations are tied
+    through stiff arms (CalculiX leaves MPCs on beam rotations out)."""
+    def run(pa):
+        bars = "\n".join(f"CBAR,{i + 1},1,{i + 1},{i + 2},0.,1.,0.\n,{pa if i == 0 else ''}" for i in range(N_BARS))
+        conv = convert_bdf(_deck(tmp_path / pa, _beam(bars, f"1,{N_BARS + 1}")), tmp_path / pa, units="m-N-s")
+        deck = conv.inp_path.read_text() + "*STEP\n*FREQUENCY\n20\n*NODE PRINT, NSET=NGRID\nU\n*END STEP\n"
+        d = parse_dat(run_ccx(deck, timeout_s=300).dat)
+        f, shapes = np.asarray(d.frequency_hz[0]), d.mode_displacements[0]
+        peak = [np.max([np.abs(np.asarray(shapes[k + 1][g])) for g in shapes[k + 1]], axis=0) for k in range(len(f))]
+        return f, peak
+
+    pinned, clamped = _eb(15.418**0.5), _eb(22.373**0.5)
+    for pa, first_axis in (("5", 2), ("6", 1)):
+        f, peak = run(pa)
+        np.testing.assert_allclose(f[:2], [pinned, clamped], rtol=0.005)
+        assert int(np.argmax(peak[0])) == first_axis and int(np.argmax(peak[1])) == 3 - first_axis
+
+    def torsion(pa):
+        f, peak = run(pa)
+        size = max(p.max() for p in peak)
+        return next(f[k] for k in range(len(f)) if peak[k].max() < 1e-3 * size)
+
+    assert torsion("56") / torsion("456") == pytest.approx(2.0, rel=1e-3)
 
 
 # --------------------------------------------------------------------------- rotational springs

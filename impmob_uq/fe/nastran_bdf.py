@@ -43,9 +43,10 @@ PBAR(L) PBEAM(L)    RECT, ROD -> CIRC (diameters), TUBE -> PIPE, BOX -> BOX (che
                     its grid by a stiff massless B32R link (CalculiX's ``*RIGID BODY`` and
                     ``*EQUATION`` leave beam rotations out); the offset bar's material is then
                     E, nu = 0, G = E/(2(1+nu)) in its own axes (with nu > 0 the knots at the
-                    link ran 7.5 % stiff). Pin flags PA/PB holding 4, 5, 6: a coincident end
-                    node tied by ``*EQUATION`` on the kept translations (element axes); a
-                    release of some rotations only is refused. CBEAM SA/SB refused.
+                    link ran 7.5 % stiff). Pin flags PA/PB: a coincident end node tied by
+                    ``*EQUATION`` on the kept translations (element axes) and, through stiff
+                    arms on both nodes (as for rotational springs), on the kept rotations.
+                    CBEAM SA/SB refused.
 CROD / CONROD       T3D2 with the area (torsion J ignored: trusses carry no torsion).
 CELAS1 / CELAS2     SPRING2 (SPRING1 when grounded). Rotational components 4..6 (springs and
                     MPCs on rotations of beam and shell nodes do not act in CalculiX,
@@ -370,7 +371,8 @@ class _Converter:
         self.pattern_nodes: set[int] = set()
         self.laminate_nodes: set[int] = set()  # grids of stacked ply shells
         self.bush_nodes: set[int] = set()  # grids of CBUSH springs
-        self.rot_arms: dict[tuple, int] = {}  # (grid, rotation component) -> helper node of its arm
+        self.rot_arms: dict[tuple, tuple] = {}  # (grid, rotation component) -> (helper node, DOF)
+        self.arms: dict[tuple, tuple] = {}  # (node, basic axis) -> (P+, P-, c, r) of its rotation arm
         self.extra_boundary: list[str] = []  # *BOUNDARY lines of helper nodes
         self.rbe2_rot: dict[int, int] = {}  # RBE2 eid -> its rotation node, made early for a rotational spring
         self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
@@ -803,18 +805,19 @@ class _Converter:
             node = self.aux(self.pos(grid) + offset_m)
             self._rigid_link(el, grid, node)
         if pins:
-            if not set("456") <= set(pins):
-                raise BdfCardError(f"{el.type} {el.eid}: pin flags P{end} = {pins}; the converter releases all three "
-                                   f"rotations (with or without translations): P{end} must hold 4, 5 and 6")
             pinned = self.aux(self.pos(node))
-            kept = np.array([axes[int(c) - 1] for c in "123" if c not in pins])
+            kept = np.array([axes[int(c) - 1] for c in "123" if c not in pins]).reshape(-1, 3)
             for row, col in _rref_rows(kept):
                 terms = [(pinned, col + 1, row[col])]
                 terms += [(pinned, j + 1, row[j]) for j in range(3) if j != col and abs(row[j]) > 1e-12]
                 terms += [(node, j + 1, -row[j]) for j in range(3) if abs(row[j]) > 1e-12]
                 self.equations.append(_equation_lines(terms))
+            kept_rot = np.array([axes[int(c) - 4] for c in "456" if c not in pins]).reshape(-1, 3)
+            if len(kept_rot):
+                self._tie_rotations(pinned, node, kept_rot)
             self._note_once("CBAR/CBEAM pin flags: the bar end is a coincident helper node tied by *EQUATION on the "
-                            "kept translations (element axes); all three rotations are released")
+                            "kept translations (element axes) and, through stiff arms on both nodes, the kept "
+                            "rotations")
             node = pinned
         return node
 
@@ -976,15 +979,14 @@ class _Converter:
                         "(its translations are the body's rotations)")
         return self.rbe2_rot[rbe], comp - 3
 
-    def _rotation_arm(self, grid: int, comp: int) -> tuple[int, int]:
-        """(node, DOF c) whose translation c is the rotation ``comp`` of the shell or beam node
-        ``grid``: a stiff massless B32R arm P- grid P+ along the next basic axis b (half-length
-        r), and ``*EQUATION`` 2 r u_H,c = u_P+,c - u_P-,c (c = a x b), H's other DOFs held.
-        (CalculiX's springs and MPCs on the rotations of beam and shell nodes do not act.)"""
-        key = (grid, comp)
-        if key in self.rot_arms:
-            return self.rot_arms[key]
-        a = comp - 4
+    def _arm(self, grid: int, a: int) -> tuple[int, int, int, float]:
+        """(P+, P-, c, r): a stiff massless B32R arm P- grid P+ along basic axis b = a + 1 (mod 3)
+        of half-length r, so that a rotation theta about basic axis a moves its ends by
+        +-theta r along c = a x b (CalculiX's springs and MPCs on the rotations of beam and shell
+        nodes do not act: this carries a rotation into translations)."""
+        key = (grid, a)
+        if key in self.arms:
+            return self.arms[key]
         b, c = (a + 1) % 3, (a + 2) % 3
         xs = np.array(list(self.nodes_out.values()))
         r = max(0.05 * float(np.linalg.norm(xs.max(axis=0) - xs.min(axis=0))), 1e-3)
@@ -1002,7 +1004,19 @@ class _Converter:
             self.blocks.append(f"*BEAM SECTION, ELSET={elset}, MATERIAL={mname}, SECTION=RECT\n{_fmt(r / 2)}, "
                                f"{_fmt(r / 2)}\n" + ", ".join(_fmt(v) for v in np.eye(3)[a]))
             self.elem_counts["B32R"] += 1
-        h = self.aux(x0)
+        self.rot_nodes.add(grid)
+        self.arms[key] = (p_plus, p_minus, c, r)
+        return self.arms[key]
+
+    def _rotation_arm(self, grid: int, comp: int) -> tuple[int, int]:
+        """(node H, DOF c) whose translation c is the rotation ``comp`` (4..6) of the shell or beam
+        node ``grid``: the grid's arm about that axis and ``*EQUATION`` 2 r u_H,c = u_P+,c - u_P-,c,
+        H's other DOFs held."""
+        key = (grid, comp)
+        if key in self.rot_arms:
+            return self.rot_arms[key]
+        p_plus, p_minus, c, r = self._arm(grid, comp - 4)
+        h = self.aux(self.pos(grid))
         self.equations.append(_equation_lines([(h, c + 1, 2 * r), (p_plus, c + 1, -1.0), (p_minus, c + 1, 1.0)]))
         self.extra_boundary += [f"{h}, {d}, {d}" for d in (1, 2, 3) if d != c + 1]
         self.rot_arms[key] = (h, c + 1)
@@ -1010,6 +1024,19 @@ class _Converter:
                         "turns its rotation into the relative motion of the arm's ends, which an *EQUATION gives to a "
                         "helper node carrying the spring")
         return h, c + 1
+
+    def _tie_rotations(self, dep: int, ind: int, rows: np.ndarray) -> None:
+        """``*EQUATION`` rows . (theta_dep - theta_ind) = 0 (rows (k, 3) in basic components),
+        through the two nodes' arms; a dependent arm end per row."""
+        for row, col in _rref_rows(rows):
+            terms = []
+            for a in [col] + [j for j in range(3) if j != col]:
+                if abs(row[a]) <= 1e-12:
+                    continue
+                pd, md, c, _ = self._arm(dep, a)
+                pi, mi, c2, _ = self._arm(ind, a)
+                terms += [(pd, c + 1, row[a]), (md, c + 1, -row[a]), (pi, c2 + 1, -row[a]), (mi, c2 + 1, row[a])]
+            self.equations.append(_equation_lines(terms))
 
     def _max_modulus(self) -> float:
         """Largest modulus of the deck's MAT1/MAT8 [Pa]."""
