@@ -8,7 +8,8 @@ carrier builder (:mod:`impmob_uq.fe.user_deck`) or a hand-written analysis.
 Ids: GRID ids are the CalculiX node ids and element ids the element ids, so interface points are
 named by GRID id; every GRID is in the node set ``NGRID``, the grid of CONM2 ``eid`` in
 ``CONM2_<eid>``; the shells, bars and rods are in the element set ``ESTRUCT`` (for body loads). Helper nodes (beam mid-nodes, CONM2 point-mass clusters, rigid-body rotation
-nodes) get ids above the largest GRID id and are listed in ``NAUX``.
+nodes, bar offset ends and pinned ends, link and arm nodes) get ids above the largest GRID id
+and are listed in ``NAUX``.
 
 Card mapping (the deck's units are stated by the user; PARAM,WTMASS multiplies every mass term):
 
@@ -79,6 +80,15 @@ MAT1                ``*ELASTIC`` (E, nu; G from them), ``*DENSITY``; as a ply: e
 Cards that do not define the structure (loads, enforced motion, tables, output and solution
 requests, thermal materials, ...) are counted in :attr:`BdfConversion.skipped` with a note; any
 other card raises one :class:`BdfCardError` listing every unsupported card with its count.
+
+Measured limits (CalculiX 2.20) a reader of a converted deck should know: S3 locks in bending
+(a simply supported plate on CTRIA3s ran 3.6x the quads' first frequency on 16 x 12 x 2
+triangles, 2.2x on 32 x 24 x 2); a CBAR whose grid is also a shell grid (a knot) with nu > 0
+runs about 7.5 % stiff in bending (a stiffener on a strip: +7.6 %, exact with nu = 0; the
+offset bars above get the nu = 0 material, bars on shell grids without offsets do not, so that
+the shipped bus deck stays as it was); a ``*RIGID BODY`` ties the translations of its shell and
+beam members, not their rotations, so an RBE2 on one grid or on collinear shell grids is a
+hinge about that line.
 """
 
 from __future__ import annotations
