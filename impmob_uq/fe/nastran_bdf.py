@@ -1084,8 +1084,9 @@ class _Converter:
                     for d in deps:
                         self.rbe2_of_grid.setdefault(d, eid)
                     if cm != "123456":
-                        self._note_once("RBE2 with CM 123 (without all rotations): CalculiX's *RIGID BODY ties the "
-                                        "dependent grids' rotations too where they have any (shell and beam grids)")
+                        self._note_once("RBE2 with CM 123 (without all rotations): converted as CM 123456, a "
+                                        "*RIGID BODY; it ties the dependent grids' translations (their own rotations "
+                                        "are never tied by CalculiX's rigid bodies, whatever CM says)")
                 else:
                     x0 = self.pos(gn)
                     for d in deps:
