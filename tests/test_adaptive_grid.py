@@ -120,13 +120,18 @@ def _check_estimates(system, fr, samples, check):
     return g
 
 
-@pytest.mark.parametrize("name", ["quick", pytest.param("metop_panel_uq", marks=pytest.mark.slow),
-                                  pytest.param("metop_panel_equipment", marks=pytest.mark.slow)])
-def test_shipped_studies_estimates_are_the_errors_against_a_fine_grid(name):
+# points measured by benchmarks/bench_adaptive_grid.py (placement "auto" chose "peaks" on all
+# three): quick 206 (its fixed 200-point grid is off by 4.6e-2 in rms), metop_panel_uq 485 (fixed
+# 500: 9.9e-4 on held-out samples), metop_panel_equipment 1423 (fixed 500: 1.1e-2); the bounds
+# leave room for rounding in the bisection
+@pytest.mark.parametrize("name, most", [("quick", 260), pytest.param("metop_panel_uq", 500, marks=pytest.mark.slow),
+                                        pytest.param("metop_panel_equipment", 1500, marks=pytest.mark.slow)])
+def test_shipped_studies_estimates_are_the_errors_against_a_fine_grid(name, most):
     study = load_study(STUDIES / f"{name}.toml")
     args = study.system, study.space, study.parameter_targets
     g = _check_estimates(study.system, study.frequency, study.frequency.pilot(*args), study.frequency.check(*args))
     assert g.n_rows == 17 and g.check_rms_errors.size == 16  # the nominal and 16 pilot samples; 16 held out
+    assert g.f_hz.size <= most
 
 
 def _quick_text(frequency_lines):
