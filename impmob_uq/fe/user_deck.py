@@ -97,7 +97,10 @@ _NODES_PER_ELEMENT = {
 #: names the bridge gives its own sets and elements (must not clash with the user's)
 _PREFIX = "IMPMOB_"
 #: bumped when what the builder computes changes (part of the carrier-cache key)
-BUILDER_VERSION = 2
+BUILDER_VERSION = 3
+#: how the translational participation factors are obtained (part of the carrier-cache key): a
+#: modal steady-state step under unit gravity, the *MASS loads moved to independent DOFs
+PARTICIPATION_ROUTE = "steady-state unit gravity; *MASS loads on independent DOFs"
 #: ARPACK eigenpairs asked first (more while all lie inside the band)
 NEV_START = 20
 NEV_MAX = 4000
@@ -197,6 +200,8 @@ class DeckModel:
     structural_damping : list of float  ``*DAMPING, STRUCTURAL`` values of the materials
     n_materials : int
     point_masses : list of (node, mass_kg)  the ``*MASS`` elements
+    equations : list of list of (node, dof, coefficient)  the ``*EQUATION`` constraints (the first
+        term's DOF is the dependent one, as CalculiX takes it)
     """
 
     path: Path
@@ -211,6 +216,7 @@ class DeckModel:
     structural_damping: list
     n_materials: int = 0
     point_masses: list = field(default_factory=list)
+    equations: list = field(default_factory=list)
     _types_of_node: dict | None = field(default=None, repr=False)
 
     @property
@@ -305,6 +311,9 @@ def read_deck(deck_path) -> DeckModel:
     elsets: dict[str, list] = {}
     rigid, transformed, damping = [], [], []
     mass_cards: dict[str, float] = {}
+    equations: list[list] = []
+    eq_terms: list | None = None  # terms of the *EQUATION being read, eq_n: their count
+    eq_n = 0
     n_mat = 0
     kw, prm = None, {}
     pending: list[str] = []  # continued element line
@@ -316,6 +325,9 @@ def read_deck(deck_path) -> DeckModel:
         if s.startswith("*"):
             kw, prm = _params(s)
             pending = []
+            if eq_terms is not None:
+                raise InputError(f"{where}: *EQUATION with {eq_n} terms ends after {len(eq_terms)}; expected {eq_n} "
+                                 "(node, dof, coefficient) terms")
             if kw == "STEP":
                 raise InputError(f"{where}: *STEP found; expected the model definition only (nodes, elements, "
                                  "materials, sections, *BOUNDARY): the bridge appends its own steps")
@@ -356,6 +368,21 @@ def read_deck(deck_path) -> DeckModel:
                 elements[ids[0]] = (typ, tuple(ids[1:]))
                 if prm.get("ELSET"):
                     elsets.setdefault(prm["ELSET"].upper(), []).append(ids[0])
+            elif kw == "EQUATION":
+                if eq_terms is None:
+                    eq_n, eq_terms = int(fields[0]), []
+                    if eq_n < 1:
+                        raise ValueError(fields[0])
+                else:
+                    vals = [f for f in fields if f]
+                    if len(vals) % 3:
+                        raise ValueError(s)
+                    eq_terms += [(int(vals[k]), int(vals[k + 1]), float(vals[k + 2])) for k in range(0, len(vals), 3)]
+                    if len(eq_terms) >= eq_n:
+                        if len(eq_terms) > eq_n:
+                            raise ValueError(s)
+                        equations.append(eq_terms)
+                        eq_terms = None
             elif kw == "MASS" and "ELSET" in prm:
                 mass_cards[prm["ELSET"].upper()] = float(fields[0])
                 kw = None  # one data line
@@ -376,6 +403,9 @@ def read_deck(deck_path) -> DeckModel:
                             lst += target.get(f.upper(), [])
         except (ValueError, IndexError):
             raise InputError(f"{where}: {s!r} does not read as a *{kw} data line") from None
+    if eq_terms is not None:
+        raise InputError(f"deck {path.name!r}: the last *EQUATION has {len(eq_terms)} of its {eq_n} terms; expected "
+                         f"{eq_n} (node, dof, coefficient) terms")
     if not nodes:
         raise InputError(f"deck {path.name!r}: no *NODE found; expected a model definition")
     if not elements:
@@ -387,7 +417,8 @@ def read_deck(deck_path) -> DeckModel:
             typ, ns = elements.get(e, ("", ()))
             if typ == "MASS" and ns:
                 point.append((ns[0], m))
-    return DeckModel(path, files, text, nodes, elements, nsets, elsets, rigid, transformed, damping, n_mat, point)
+    return DeckModel(path, files, text, nodes, elements, nsets, elsets, rigid, transformed, damping, n_mat, point,
+                     equations)
 
 
 def deck_files_digest(deck: DeckModel | str | Path) -> list[tuple[str, str]]:
@@ -676,6 +707,75 @@ def _ssd_factors(dat_text: str) -> list[np.ndarray]:
     return out
 
 
+def _mpc_dependents(model: DeckModel) -> tuple[dict, dict]:
+    """``({(node, dof): equation terms}, {node: rigid body})``: the DOFs a ``*EQUATION`` makes
+    dependent (its first term) and the nodes a ``*RIGID BODY`` makes dependent (its set but the
+    reference and rotation nodes)."""
+    eqs = {}
+    for terms in model.equations:
+        eqs.setdefault((terms[0][0], terms[0][1]), terms)
+    bodies = {}
+    for rb in model.rigid_bodies:
+        members = set(model.node_sets.get(rb["nset"], [])) if rb["nset"] else set()
+        for e in model.element_sets.get(rb["elset"], []) if rb.get("elset") else []:
+            members.update(model.element_nodes.get(e, ("", ()))[1])
+        for k in members - {rb["ref"], rb["rot"]}:
+            bodies.setdefault(k, rb)
+    return eqs, bodies
+
+
+def _mass_loads(model: DeckModel, axis: int) -> list[tuple[int, int, float]]:
+    """Nodal loads ``(node, dof 1..6 as CalculiX numbers them, value)`` of a unit gravity along
+    ``axis`` on the ``*MASS`` elements, on independent DOFs only.
+
+    A ``*CLOAD`` on a DOF that a ``*RIGID BODY`` or an ``*EQUATION`` makes dependent is wrong in
+    CalculiX 2.20's modal steady-state dynamics (measured on the 0.6 x 0.4 m clamped S4 plate of
+    tests/test_conm2_units.py, 60 modes: masses on the dependent nodes of a rigid body give a
+    modal sum ``sum phi L / omega^2`` of 0.91 .. 1.05 x the static gravity solve, a mass on an
+    RBE3 reference 0.82 .. 1.19; with the loads moved, 0.99986 .. 1.000000; the static step takes
+    the same loads right). So every such load is moved to the DOFs it depends on, as the
+    constraint does in statics: along an equation ``sum c_i u_i = 0`` a load F on the dependent
+    DOF puts ``-F c_i / c_0`` on DOF i; on a rigid body's dependent node at x, F on the reference
+    node and ``(x - x_ref) x F`` on the rotation node (its translations are the body's
+    rotations). Chains are followed to independent DOFs.
+    """
+    eqs, bodies = _mpc_dependents(model)
+    transformed = {k for t in model.transformed_sets for k in model.node_sets.get(t, [])}
+    out: dict[tuple[int, int], float] = {}
+
+    def put(node: int, dof: int, val: float, depth: int, origin: int):
+        if depth > 100:
+            raise InputError(f"deck {model.path.name!r}: the *EQUATION / *RIGID BODY constraints of the *MASS node "
+                             f"{origin} do not lead to independent DOFs (a cycle?); expected acyclic constraints")
+        if node in transformed:
+            raise InputError(f"deck {model.path.name!r}: node {node} (load path of the *MASS node {origin}) has a "
+                             "*TRANSFORM; expected *MASS elements and their constraints in the global frame")
+        if (node, dof) in eqs:
+            terms = eqs[(node, dof)]
+            c0 = terms[0][2]
+            for n2, d2, c in terms[1:]:
+                put(n2, d2, -val * c / c0, depth + 1, origin)
+            return
+        rb = bodies.get(node) if dof <= 3 else None
+        if rb is not None:
+            if rb["ref"] is None or rb["rot"] is None:
+                raise InputError(f"deck {model.path.name!r}: the *MASS node {origin} hangs on a *RIGID BODY (set "
+                                 f"{rb['nset'] or rb['elset']!r}) without REF NODE and ROT NODE; expected both given")
+            arm = np.asarray(model.nodes[node], dtype=float) - np.asarray(model.nodes[rb["ref"]], dtype=float)
+            force = np.zeros(3)
+            force[dof - 1] = val
+            put(rb["ref"], dof, val, depth + 1, origin)
+            for b, mom in enumerate(np.cross(arm, force)):
+                if mom != 0.0:
+                    put(rb["rot"], b + 1, float(mom), depth + 1, origin)
+            return
+        out[(node, dof)] = out.get((node, dof), 0.0) + val
+
+    for node, m in model.point_masses:
+        put(node, axis + 1, float(m), 0, node)
+    return [(n, d, v) for (n, d), v in sorted(out.items()) if v != 0.0]
+
+
 def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: int, gravity_dirs,
               ssd_dirs=()) -> str:
     """The user's model, then the bridge's sets and steps: modes, one unit load per interface DOF
@@ -705,15 +805,15 @@ def _run_deck(model: DeckModel, rows, conn_lines, max_frequency_hz: float, nev: 
                   "*DLOAD, OP=NEW", f"{_PREFIX}EBODY, GRAV, 1., {e[0]:g}, {e[1]:g}, {e[2]:g}",
                   f"*NODE PRINT, NSET={_PREFIX}NIF", "U", "*END STEP"]
     # last: the modal load phi^T M r of a unit gravity along d, from the stored eigenmodes (GRAV
-    # skips MASS elements in steady-state dynamics: their load is a *CLOAD); the loads of the
-    # steps before are replaced (OP=NEW)
+    # skips MASS elements in steady-state dynamics: their load is a *CLOAD, moved off DOFs that
+    # constraints make dependent, see _mass_loads); the loads of the steps before are replaced (OP=NEW)
     for d in ssd_dirs:
         e = [0.0, 0.0, 0.0]
         e[_AXIS[d]] = 1.0
         f0 = SSD_FREQUENCY_HZ
         lines += ["*STEP", "*STEADY STATE DYNAMICS", f"{f0:g}, {2 * f0:g}, 2, 1.", "*DLOAD, OP=NEW",
                   f"{_PREFIX}EBODY, GRAV, 1., {e[0]:g}, {e[1]:g}, {e[2]:g}", "*CLOAD, OP=NEW", f"{last}, 1, 0."]
-        lines += [f"{node}, {_AXIS[d] + 1}, {m:.12g}" for node, m in model.point_masses]
+        lines += [f"{node}, {dof}, {v:.12g}" for node, dof, v in _mass_loads(model, _AXIS[d])]
         lines.append("*END STEP")
     return "\n".join(lines) + "\n"
 

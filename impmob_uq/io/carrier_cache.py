@@ -5,7 +5,9 @@ or another builder such as the Nastran readers) is written as a carrier file
 (:mod:`impmob_uq.io.carrier_file`) named ``<stem>-<key[:16]>.json`` in the cache folder. The key
 is the SHA-256 of a canonical JSON of the key parts: the content hash of the deck and of every
 ``*INCLUDE`` (so an edited include rebuilds), the interface spec, the top frequency, the base
-directions and reference point, the damping, the ccx version and the cache format. The file's
+directions and reference point, the damping, the ccx version, the cache format, the builder's
+version and the route its participation factors take (``participation_route``: a carrier built
+before a change of route is rebuilt, not reused). The file's
 metadata repeats the full key; a file whose key does not match is rebuilt. A UQ run therefore
 never reruns FE once the carrier is built: the study loader finds the file and reads it. On a
 machine without ccx, a cached carrier whose key parts match but for the ccx version is used.
@@ -111,10 +113,11 @@ def deck_key_parts(deck_path, interface: Sequence, max_frequency_hz: float, *, d
                    damping, damping_model, ccx_version: str, **options) -> dict:
     """Key parts of a carrier built from a CalculiX deck: the content of the deck and of its includes,
     the interface spec, the analysis settings and the ccx version."""
-    from ..fe.user_deck import BUILDER_VERSION, deck_files_digest
+    from ..fe.user_deck import BUILDER_VERSION, PARTICIPATION_ROUTE, deck_files_digest
 
     return {
         "builder": f"impmob_uq.fe.user_deck.build_deck_carrier/{BUILDER_VERSION}",
+        "participation_route": PARTICIPATION_ROUTE,
         "files": [list(f) for f in deck_files_digest(deck_path)],
         "interface": [p.spec() for p in interface],
         "max_frequency_hz": float(max_frequency_hz),
