@@ -247,6 +247,32 @@ def test_offset_stiffener_on_a_shell_strip_is_the_composite_beam(tmp_path):
     assert _freqs(conv, 2)[0] == pytest.approx(f_eb, rel=0.005)
 
 
+@needs_ccx
+def test_stiffener_on_shell_grids_without_offset_is_the_composite_beam(tmp_path):
+    """The strip above with the steel CBAR (nu = 0.3) on the middle grid line without offset: the
+    composite Euler-Bernoulli beam EI = E_p b t^3 / 12 + E_b I_b, 7.457 Hz, to 0.5 %. The bar's
+    ends are shell grids (knots of CalculiX's expanded elements), where an isotropic nu = 0.3 bar
+    ran +7.6 %; the converter writes the bar's material with nu = 0 and G = E / (2 (1 + nu)) in
+    its own axes there."""
+    ep, tp, b, eb = 7.0e10, 0.002, 0.04, 2.1e11
+    nx = 40
+    lines = [f"GRID,{j * (nx + 1) + i + 1},,{i / nx},{b * j / 2 - b / 2},0." for j in range(3) for i in range(nx + 1)]
+    for j in range(2):
+        for i in range(nx):
+            n1 = j * (nx + 1) + i + 1
+            lines.append(f"CQUAD4,{j * nx + i + 1},1,{n1},{n1 + 1},{n1 + nx + 2},{n1 + nx + 1}")
+    for i in range(nx):
+        g = nx + 2 + i
+        lines.append(f"CBAR,{1000 + i},2,{g},{g + 1},0.,1.,0.")
+    lines.append(f"PSHELL,1,1,{tp},1\nMAT1,1,{ep},,0.,2700.\nPBARL,2,3,,BAR\n,{SIDE},{SIDE}\nMAT1,3,{eb},,0.3,{RHO}")
+    lines.append(f"SPC1,1,123456,1,{nx + 2},{2 * nx + 3}")
+    conv = convert_bdf(_deck(tmp_path, "\n".join(lines)), tmp_path, units="m-N-s")
+    ei = ep * b * tp**3 / 12 + eb * I_BAR
+    f_eb = 1.8751**2 / (2 * np.pi) * np.sqrt(ei / (2700 * tp * b + RHO * A_BAR))
+    assert f_eb == pytest.approx(7.457, abs=1e-3)
+    assert _freqs(conv, 2)[0] == pytest.approx(f_eb, rel=0.005)
+
+
 # --------------------------------------------------------------------------- RBE3 with UM
 @needs_ccx
 def test_rbe3_um_moves_the_dependency_off_a_held_reference(tmp_path):

@@ -84,9 +84,9 @@ other card raises one :class:`BdfCardError` listing every unsupported card with 
 Measured limits (CalculiX 2.20) a reader of a converted deck should know: S3 locks in bending
 (a simply supported plate on CTRIA3s ran 3.6x the quads' first frequency on 16 x 12 x 2
 triangles, 2.2x on 32 x 24 x 2); a CBAR whose grid is also a shell grid (a knot) with nu > 0
-runs about 7.5 % stiff in bending (a stiffener on a strip: +7.6 %, exact with nu = 0; the
-offset bars above get the nu = 0 material, bars on shell grids without offsets do not, so that
-the shipped bus deck stays as it was); a ``*RIGID BODY`` ties the translations of its shell and
+runs about 7.5 % stiff in bending (a stiffener on a strip: +7.6 %, exact with nu = 0), so
+offset bars and bars on shell grids get the nu = 0 material in their own axes (E and G kept);
+a ``*RIGID BODY`` ties the translations of its shell and
 beam members, not their rotations, so an RBE2 on one grid or on collinear shell grids is a
 hinge about that line.
 """
@@ -719,6 +719,7 @@ class _Converter:
 
     def bars(self) -> None:
         groups: dict[tuple, list] = defaultdict(list)
+        shell_grids = set(self.rot_nodes)  # shells are converted first: only their grids so far
         for eid in sorted(self.m.elements):
             el = self.m.elements[eid]
             if el.type not in ("CBAR", "CBEAM"):
@@ -760,9 +761,11 @@ class _Converter:
             axes = np.array([ex, ey, np.cross(ex, ey)])
             na = self._bar_end(el, ga, wa_b, _components(el.pa), axes, "A")
             nb = self._bar_end(el, gb, wb_b, _components(el.pb), axes, "B")
-            linked = bool(np.linalg.norm(wa_b) > 0 or np.linalg.norm(wb_b) > 0)
-            key = (el.pid, tuple(np.round(ey, 9))) if not linked else (el.pid, tuple(np.round(ey, 9)),
-                                                                      tuple(np.round(ex, 9)))
+            # a knot at an end (an offset link, or a shell on the same grid): the nu = 0 material in the bar's
+            # axes below, so the bar keyed by its axis too
+            knot = bool(np.linalg.norm(wa_b) > 0 or np.linalg.norm(wb_b) > 0) or ga in shell_grids or gb in shell_grids
+            key = (el.pid, tuple(np.round(ey, 9))) if not knot else (el.pid, tuple(np.round(ey, 9)),
+                                                                    tuple(np.round(ex, 9)))
             groups[key].append((el, na, nb, xa, xb, length))
         for key, items in groups.items():
             pid, ey = key[0], key[1]
@@ -774,8 +777,9 @@ class _Converter:
             mass_per_length = rho * area + nsm_l
             orient = ""
             if len(key) == 3:
-                # an offset bar's ends are knots (its link is another beam there), where CalculiX's expanded
-                # beam with nu > 0 runs 7.5 % stiff in bending (measured); nu = 0 with G = E / (2 (1 + nu)) kept,
+                # an offset bar's ends are knots (its link is another beam there), as are the ends on shell grids,
+                # where CalculiX's expanded beam with nu > 0 runs 7.5 % stiff in bending (measured on a stiffener:
+                # +7.6 %, tests/test_nastran_bdf_links.py); nu = 0 with G = E / (2 (1 + nu)) kept,
                 # in the bar's axes (the material is then cubic: off its axes a diagonal bar ran 7 % soft)
                 from .nastran_laminate import PlyMaterial
 
