@@ -40,7 +40,14 @@ translational factors therefore come from one modal ``*STEADY STATE DYNAMICS`` s
 direction with a unit gravity load at 1 mHz, ``L_n = q_n (omega_n^2 (1 + j eta) - omega^2)``
 from CalculiX's modal factors ``q_n``: its modal sum converges to the static solve (1.000089,
 1.000017) and it is within 0.3 % of Euler-Bernoulli on the B31 cantilever and the S4 strip.
-Rotational directions use the table (refused on C3D8I decks).
+Rotational directions use the table (refused on C3D8I decks). GRAV skips ``*MASS`` elements in that step, so
+their load is a ``*CLOAD``; on a DOF that a ``*RIGID BODY`` or an ``*EQUATION`` makes dependent
+such a load is wrong in CalculiX's modal dynamics on shell decks (a CONM2 on an RBE2 or RBE3 of
+a converted Nastran deck: 0.82 .. 1.19 x the static solve), so it is moved to the independent
+DOFs it depends on first (:func:`_mass_loads`; exact, as in statics). The modes' reaction forces
+(``RF`` of the ``*FREQUENCY`` step, the route of :mod:`impmob_uq.fe.nastran_op2` with Nastran's
+SPC forces) are no alternative here: CalculiX prints ``K phi`` (no inertia term), which misses
+the consistent-mass coupling of the free DOFs to the held ones (1 % low on the S4 plate).
 
 What CalculiX outputs at a node: translations only. Shells and beams are expanded to solids
 internally and neither the ``.dat`` nor the ``.frd`` holds nodal rotations (checked on B31/B32
