@@ -62,7 +62,13 @@ CBUSH               one SPRING2/SPRING1 per non-zero K1..K6 when the element axe
 CONM2               a MASS element on the grid (no offset, no inertia); otherwise a rigid
                     cluster of six point masses with the same mass, centre of gravity and
                     inertia tensor, tied to the grid's rigid element (RBE2 -> the rigid
-                    body, RBE3 -> the same weighted-average equations as the reference).
+                    body, RBE3 -> the same weighted-average equations as the reference);
+                    on a plain shell or beam grid a ``*RIGID BODY`` over the cluster and the
+                    four ends of two stiff massless B32R arms through the grid (along y and
+                    z; the knot with the grid's elements carries its rotations: a tip mass
+                    with offset and inertia on a cantilever is Euler-Bernoulli's within
+                    0.05 % of the beam's own error); on a grid without rotations refused
+                    (an RBE2/RBE3, or the CONM2 as a unit).
 RBE2                ``*RIGID BODY`` (REF NODE = independent grid) when CM holds 1, 2, 3;
                     other CM: ``*EQUATION`` for coincident grids.
 RBE3                ``*EQUATION``: the reference translations (REFC 1, 2, 3) are the rows of
@@ -349,6 +355,9 @@ def _equation_lines(terms: list[tuple[int, int, float]]) -> list[str]:
 
 # --------------------------------------------------------------------------- converter
 class _Converter:
+    #: modulus of the stiff massless arms (rotational springs, CONM2 on shell or beam grids), x the deck's largest
+    arm_modulus_factor = 1e3
+
     def __init__(self, model, us: UnitSystem, source: str):
         self.m = model
         self.us = us
@@ -383,6 +392,7 @@ class _Converter:
         self.bush_nodes: set[int] = set()  # grids of CBUSH springs
         self.rot_arms: dict[tuple, tuple] = {}  # (grid, rotation component) -> (helper node, DOF)
         self.arms: dict[tuple, tuple] = {}  # (node, basic axis) -> (P+, P-, c, r) of its rotation arm
+        self.conm2_bodies: dict[int, list] = {}  # shell/beam grid -> rigid body members carrying its CONM2 masses
         self.extra_boundary: list[str] = []  # *BOUNDARY lines of helper nodes
         self.rbe2_rot: dict[int, int] = {}  # RBE2 eid -> its rotation node, made early for a rotational spring
         self.ply_materials: dict = {}  # name -> nastran_laminate.PlyMaterial
@@ -1006,7 +1016,7 @@ class _Converter:
         r = max(0.05 * float(np.linalg.norm(xs.max(axis=0) - xs.min(axis=0))), 1e-3)
         x0 = self.pos(grid)
         p_plus, p_minus = self.aux(x0 + r * np.eye(3)[b]), self.aux(x0 - r * np.eye(3)[b])
-        e_link = 1e3 * self._max_modulus()
+        e_link = self.arm_modulus_factor * self._max_modulus()
         mname = f"LINK_E{e_link:.6g}"
         if mname not in self.materials:
             self.materials[mname] = ((mname, 0.0, 1.0), e_link, 0.0, 0.0)
@@ -1243,17 +1253,49 @@ class _Converter:
                     gi = np.hstack([np.eye(3), -_skew(cg + dx - x0)])
                     for c in (1, 2, 3):
                         self._fit_equation(n, c, gi[c - 1], rows, fit)
+            elif grid in self.rot_nodes:
+                for dx, mk in pts:
+                    n = self.aux(cg + dx)
+                    self._mass_element(None, n, mk)
+                    self._pattern_springs(n)
+                    self._conm2_body(grid).append(n)
             else:
                 raise BdfCardError(
-                    f"CONM2 {eid}: offset {np.round(offset, 9).tolist()} m / inertia on GRID {grid}, which is neither "
-                    "an RBE2 grid nor an RBE3 reference; CalculiX point masses carry no rotations: attach the mass to "
-                    "an RBE2 or RBE3")
+                    f"CONM2 {eid}: offset {np.round(offset, 9).tolist()} m / inertia on GRID {grid}, which has no "
+                    "rotations in the model (not on a shell or beam) and is neither an RBE2 grid nor an RBE3 "
+                    "reference; CalculiX point masses carry no rotations: attach the mass to an RBE2 or RBE3, or take "
+                    "the CONM2 as a unit ([carrier] conm2 = \"units\")")
+        for grid, members in self.conm2_bodies.items():
+            rot = self.aux(self.pos(grid))
+            ref = self.aux(self.pos(grid))
+            self.blocks.append("\n".join([f"*NSET, NSET=CONM2_BODY_{grid}"] +
+                                         [", ".join(str(n) for n in members[k:k + 8])
+                                          for k in range(0, len(members), 8)]))
+            self.blocks.append(f"*RIGID BODY, NSET=CONM2_BODY_{grid}, REF NODE={ref}, ROT NODE={rot}")
+        if self.conm2_bodies:
+            self._note_once("CONM2 with offset or inertia on a shell or beam grid (no RBE2/RBE3): two stiff massless "
+                            "B32R arms through the grid (its elements' knot carries the grid's rotations into the "
+                            "arms' ends) and a *RIGID BODY over the four arm ends and the six point masses")
         if self.conm2_out and not keep:
             self._note_once(f"CONM2 x{len(self.conm2_out)} left out (conm2='skip'): their grids are in the node sets "
                             "CONM2_<eid>, their masses in BdfConversion.conm2 (units to attach there)")
         elif self.conm2_out:
             self._note_once("CONM2 with offset or inertia: six point masses (same mass, CG and inertia tensor) tied "
                             "to the grid's RBE2 rigid body or RBE3 fit")
+
+    def _conm2_body(self, grid: int) -> list[int]:
+        """Members of the rigid body that carries the CONM2 masses of the shell or beam node ``grid``
+        (no RBE2/RBE3 there): the ends of the grid's arms about basic x and y (along y and z; four
+        non-collinear points, so the body's three rotations are those of the grid, through the knot
+        of the arms with the grid's elements; CalculiX's ``*RIGID BODY`` ties translations only), the
+        point masses appended by the caller. One body per grid (a node is in one rigid body)."""
+        if grid not in self.conm2_bodies:
+            ends = []
+            for a in (0, 1):
+                p_plus, p_minus, _, _ = self._arm(grid, a)
+                ends += [p_plus, p_minus]
+            self.conm2_bodies[grid] = ends
+        return self.conm2_bodies[grid]
 
     def _pattern_springs(self, node) -> None:
         """Zero-stiffness SPRING1 on x, y, z of a mass node whose DOFs are ``*EQUATION``-dependent:
