@@ -5,7 +5,7 @@ What is checked: the carrier is the converted deck without its boxes (``conm2 = 
 31.137 kg structure of make_bus.py, not 103 kg with the boxes counted twice), with Rayleigh
 damping xi_n = beta omega_n / 2; every box is a 3-DOF unit at its mounting grid carrying its
 CONM2 mass; the three cases drive the three axes. The physics of this model against a coupled
-CalculiX run is tests/test_nastran_bdf.py's bus validation (0.26 %)."""
+CalculiX run is tests/test_nastran_bdf.py's bus validation (0.27 %)."""
 
 from __future__ import annotations
 
