@@ -153,8 +153,12 @@ def test_plate_conm2_above_a_shell_grid_against_an_rbe2_spider(tmp_path, monkeyp
     the point mass on the grid, so the test sees it. The rocking mode of the mass (in-plane, on the
     plate's rotational stiffness) is not compared: at one grid it is 49.0 Hz, on the five-grid
     spider 58.5 Hz (a moment on one shell node meets the plate's local, mesh-dependent
-    rotational stiffness; Nastran's CONM2 on the grid has the same dependence). Mass: 0.648 kg of
-    plate + 0.5 kg. Arms 1e2 or 1e3 x the modulus: the same four modes to 1e-4."""
+    rotational stiffness; Nastran's CONM2 on the grid has the same dependence). What Nastran's
+    CONM2 offset means, a rigid post from the grid to the mass, is checked on all six modes,
+    rocking included: a massless CBAR post (10 x 10 mm, E = 1e4 x the plate's) from the grid to a
+    grid at the CG holding the point mass (the bar converter, not this one) gives the same
+    frequencies to 1e-4 (measured 1e-5). Mass: 0.648 kg of plate + 0.5 kg. Arms 1e2 or 1e3 x the
+    modulus: the same four modes to 1e-4."""
     c = _gid(6, 3)
     off = f"CONM2,500,{c},,5.e-4,0.,0.,50."
     conv = convert_bdf(_deck(tmp_path / "off", _plate(off)), tmp_path / "off", units="mm-N-t")
@@ -166,6 +170,10 @@ def test_plate_conm2_above_a_shell_grid_against_an_rbe2_spider(tmp_path, monkeyp
     f_point = _modes(convert_bdf(_deck(tmp_path / "pt", _plate(f"CONM2,500,{c},,5.e-4")), tmp_path / "pt",
                                  units="mm-N-t"), 4)
     np.testing.assert_allclose(f_off[:2], f_rbe2[:2], rtol=0.015)
+    post = (f"GRID,900,,300.,150.,50.\nCBAR,700,7,{c},900,1.,0.,0.\nPBARL,7,2,,BAR\n,10.,10.\n"
+            "MAT1,2,7.e8,,0.3,0.\nCONM2,500,900,,5.e-4")
+    f_post = _modes(convert_bdf(_deck(tmp_path / "post", _plate(post)), tmp_path / "post", units="mm-N-t"), 6)
+    np.testing.assert_allclose(f_off, f_post, rtol=1e-4)
     assert f_off[1] < 0.85 * f_point[1]
     monkeypatch.setattr(_Converter, "arm_modulus_factor", 1e2)
     soft = convert_bdf(_deck(tmp_path / "soft", _plate(off)), tmp_path / "soft", units="mm-N-t")
