@@ -180,6 +180,32 @@ def test_plate_conm2_above_a_shell_grid_against_an_rbe2_spider(tmp_path, monkeyp
     np.testing.assert_allclose(_modes(soft, 4), f_off[:4], rtol=1e-4)
 
 
+@needs_ccx
+def test_deck_carrier_of_the_converted_plate_has_the_conm2_mass_and_cg(tmp_path):
+    """The deck carrier builder on the converted plate with the CONM2 50 mm above grid (300, 150):
+    its rigid-body mass (EMAS plus the MASS elements) is 0.648 + 0.5 kg with the CG at
+    ((0.648 0.2 + 0.5 0.3) / 1.148, 0.15, 0.5 0.05 / 1.148) m; the kept modes' effective-mass
+    fractions up to 300 Hz equal those of the stiff-post deck (previous test) to 1e-4 (measured
+    1e-6) and the modal sums match the static gravity solve (z: 0.99994)."""
+    from impmob_uq.fe.user_deck import InterfacePoint, build_deck_carrier
+
+    c = _gid(6, 3)
+    post = (f"GRID,900,,300.,150.,50.\nCBAR,700,7,{c},900,1.,0.,0.\nPBARL,7,2,,BAR\n,10.,10.\n"
+            "MAT1,2,7.e8,,0.3,0.\nCONM2,500,900,,5.e-4")
+    reps = {}
+    for name, extra in (("off", f"CONM2,500,{c},,5.e-4,0.,0.,50."), ("post", post)):
+        conv = convert_bdf(_deck(tmp_path / name, _plate(extra)), tmp_path / name, units="mm-N-t")
+        _, reps[name] = build_deck_carrier(conv.inp_path, [InterfacePoint("P", node=_gid(8, 6), dofs=("x", "y", "z"))],
+                                           300.0, damping=0.02, damping_model="viscous")
+    rep = reps["off"]
+    assert rep.mass_kg == pytest.approx(1.148, rel=1e-9)
+    np.testing.assert_allclose(rep.centre_of_gravity_m, [(0.648 * 0.2 + 0.5 * 0.3) / 1.148, 0.15, 0.025 / 1.148],
+                               atol=1e-9)
+    for d in "xyz":
+        assert rep.kept_fraction[d] == pytest.approx(reps["post"].kept_fraction[d], rel=1e-4)
+    assert rep.gravity_modal_ratio["z"] == pytest.approx(1.0, abs=1e-3)
+
+
 def _mass_elements(inp: str, first_aux: int):
     """(positions (n, 3), masses (n,)) of the MASS elements of a converted deck on helper nodes."""
     nodes = {}
