@@ -113,6 +113,24 @@ def test_cantilever_tip_conm2_offset_and_inertia_is_euler_bernoulli(tmp_path, mo
 
 
 @needs_ccx
+@pytest.mark.parametrize("axis, v, inertia", [(1, "0.,0.,1.", "0.01,,1.e-4,,,0.01"), (2, "0.,1.,0.", "0.01,,0.01,,,1.e-4")])
+def test_cantilever_along_y_and_z_with_tip_conm2(tmp_path, axis, v, inertia):
+    """The same cantilever and CONM2 along basic y and z (the CONM2's arms are along y and z, so one
+    of them lies along the bar): the same assembled Euler-Bernoulli frequencies within 1 % (measured
+    +0.2 .. +0.5 %, as along x)."""
+    def at(i):
+        return ",".join(str(i * 0.05 if k == axis else 0.0) for k in range(3))
+
+    grids = "\n".join(f"GRID,{i + 1},,{at(i)}" for i in range(21))
+    bars = "\n".join(f"CBAR,{i + 1},1,{i + 1},{i + 2},{v}" for i in range(20))
+    off = ",".join("0.1" if k == axis else "0." for k in range(3))
+    text = (f"{grids}\n{bars}\nMAT1,1,{E_STEEL},,0.3,{RHO_STEEL}\nSPC1,1,123456,1\nPBARL,1,1,,BAR\n,0.02,0.01\n"
+            f"CONM2,100,21,,1.,{off},,+C\n+C,{inertia}\n")
+    conv = convert_bdf(_deck(tmp_path, text), tmp_path, units="m-N-s")
+    np.testing.assert_allclose(_modes(conv, 4), _oracle(1.0, 0.1, 0.01)[:4], rtol=0.01)
+
+
+@needs_ccx
 def test_tip_conm2_with_a_rotational_spring_on_the_same_grid(tmp_path):
     """The same tip CONM2 and a grounded CELAS2 of 50 N m/rad on the tip rotation about z (DOF 6;
     the spring's arm is one of the CONM2's arms): the bending modes along y stiffen by the assembled
