@@ -1275,7 +1275,7 @@ class _Converter:
         if self.conm2_bodies:
             self._note_once("CONM2 with offset or inertia on a shell or beam grid (no RBE2/RBE3): two stiff massless "
                             "B32R arms through the grid (its elements' knot carries the grid's rotations into the "
-                            "arms' ends) and a *RIGID BODY over the four arm ends and the six point masses")
+                            "arms' ends) and a *RIGID BODY over the four arm ends and the point masses")
         if self.conm2_out and not keep:
             self._note_once(f"CONM2 x{len(self.conm2_out)} left out (conm2='skip'): their grids are in the node sets "
                             "CONM2_<eid>, their masses in BdfConversion.conm2 (units to attach there)")
