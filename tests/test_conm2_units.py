@@ -470,7 +470,7 @@ force_limits = true
     assert np.isfinite(fl.loc["PM", "force_limit_rms_n"])
     for u in ("CONM2_1002", "CONM2_1003"):
         assert fl.loc[u, "error"] == ("force limits not derived: the two-DOF method needs a unit with modes on one "
-                                      "interface point (this unit is without modes: measured or rigid)")
+                                      "interface point (this unit is rigid, without modes)")
     report = (folder / "report.md").read_text()
     for u in ("PM", "CONM2_1002", "CONM2_1003"):
         assert f"### {u}" in report

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
+from ..equipment.measured import MeasuredUnit
 from ..errors import InputError
 from ..levels.envelope import EnvelopeOptions, max_hold_smooth
 from ..levels.excess import envelope_excess, notched_breakpoint_table, trade_table
@@ -201,7 +202,9 @@ def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -
         if s.force_limits and lv.force is not None and (u.attachment is not None or not u.n_modes):
             forces.append({"unit": u.name, "error": "force limits not derived: the two-DOF method needs a unit "
                            "with modes on one interface point (this unit is " + (
-                               "on several feet)" if u.attachment is not None else "without modes: measured or rigid)")})
+                               "on several feet)" if u.attachment is not None
+                               else "measured, without modes)" if isinstance(u, MeasuredUnit)
+                               else "rigid, without modes)")})
         elif s.force_limits and lv.force is not None:
             try:
                 fl = derive_force_limits(f, lv, u, basis="qualification",
