@@ -283,15 +283,14 @@ def test_beam_with_masses_on_a_rigid_body_and_an_equation(tmp_path):
 
 
 # --------------------------------------------------------------------------- converter (for helper HD)
-@pytest.mark.xfail(strict=True, reason="converter defect (impmob_uq/fe/nastran_bdf.py, owned by HD): an RBE3 whose "
-                   "weighted grids are collinear gives a silent *EQUATION from its least-squares fallback (coefficients "
-                   "up to ~1.8e16 seen) instead of an error")
 def test_rbe3_on_collinear_grids_is_an_error(tmp_path):
     """Three RBE3 grids on one line (y = 0.3 x in the plate's plane) and a reference off it: the
     rotation about the line is undetermined, so neither REFC = 123456 nor REFC = 123 (the
     reference's translations depend on that rotation) defines the reference motion. Expected: an
-    InputError naming the RBE3 (today: REFC 123456 converts silently, np.linalg.solve does not
-    see the singular matrix through round-off, and REFC 123 takes a least-squares fit)."""
+    InputError naming the RBE3 (before the fix: REFC 123456 converted silently, np.linalg.solve did
+    not see the singular matrix through round-off, and REFC 123 took a least-squares fit). A
+    reference ON the line with REFC 123 is determined (a rotation about the line moves no point
+    of it) and converts."""
     pytest.importorskip("pyNastran")
     from impmob_uq.fe.nastran_bdf import convert_bdf
 
@@ -311,5 +310,10 @@ def test_rbe3_on_collinear_grids_is_an_error(tmp_path):
                   f"RBE3,101,,100,{refc},1.,123,201,202,203", "ENDDATA"]
         bdf = tmp_path / f"c{refc}.bdf"
         bdf.write_text("\n".join(lines) + "\n")
-        with pytest.raises(InputError, match="RBE3 101"):
+        with pytest.raises(InputError, match=r"RBE3 101: .*collinear or too few.*do not define the reference GRID 100"):
             convert_bdf(bdf, tmp_path / f"out{refc}", units="m-N-s")
+    on_line = bdf.read_text().replace("GRID,100,,0.2,0.1,0.05", "GRID,100,,0.5,0.15,0.").replace(
+        "RBE3,101,,100,123,", "RBE3,101,,100,123,")
+    bdf.write_text(on_line)
+    conv = convert_bdf(bdf, tmp_path / "on_line", units="m-N-s")
+    assert "*EQUATION" in conv.inp_path.read_text()

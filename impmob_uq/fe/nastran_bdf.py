@@ -1145,14 +1145,23 @@ class _Converter:
         if set(refc) - set("123") and ref in self.rot_nodes:
             raise BdfCardError(f"RBE3 {eid}: REFC {refc} on GRID {ref}, which has rotations in CalculiX (a shell or "
                                "beam grid): not converted")
-        try:
+        # the rigid motions the dependent translations do not see (collinear or too few grids): the null
+        # space of a, judged with the rotations scaled by the grids' size so that the test has no units
+        arm = max(float(np.max(np.linalg.norm(np.array([self.pos(n) for n, _, _ in rows]) - x0, axis=1))), 1e-300)
+        sc = np.array([1.0] * 3 + [arm] * 3)
+        lam, vec = np.linalg.eigh(a / np.outer(sc, sc))
+        null = vec[:, lam <= 1e-9 * max(float(lam.max()), 1e-300)]
+        if null.size:
+            blind = [c for c in needed if np.linalg.norm(null[c - 1]) > 1e-6]
+            if blind:
+                names = "".join(map(str, blind))
+                raise InputError(f"RBE3 {eid}: its weighted grids {sorted({n for n, _, _ in rows})} (collinear or too "
+                                 f"few) do not define the reference GRID {ref}'s components {names} (REFC {refc}): "
+                                 f"{null.shape[1]} rigid motion(s) move none of their weighted components; expected "
+                                 "non-collinear grids, or a reference on their line with REFC within 123")
+            fit = np.linalg.pinv(a) @ (g.T * w[None, :])  # the determined components are unique
+        else:
             fit = np.linalg.solve(a, g.T * w[None, :])  # (6, n_rows): q = fit @ u
-        except np.linalg.LinAlgError:
-            if set(refc) <= set("123"):
-                fit = np.linalg.lstsq(a, g.T * w[None, :], rcond=None)[0]
-            else:
-                raise InputError(f"RBE3 {eid}: the dependent grids do not define the reference rotations "
-                                 "(collinear or too few)") from None
         self.rbe3_of_ref[ref] = eid
         self.rbe3_fit[eid] = (ref, x0, rows, fit)
         self._pattern_springs(ref)  # the reference is then a node of an element (an interface point)
