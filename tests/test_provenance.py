@@ -30,6 +30,11 @@ from impmob_uq.study.config_provenance import (
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "studies"
 SHIPPED = sorted(STUDIES.rglob("*.toml"))
+#: loading a study on the adaptive grid solves its nominal and pilot samples on a fine reference grid
+#: (about 13 s for bus_bdf): those cases run with the slow tests
+_SLOW_LOAD = {p for p in SHIPPED if 'spacing = "adaptive"' in p.read_text()}
+SHIPPED_CASES = [pytest.param(p, id=str(p.relative_to(STUDIES)), marks=pytest.mark.slow if p in _SLOW_LOAD else ())
+                 for p in SHIPPED]
 HERITAGE = STUDIES / "heritage" / "unit_frequency_ratios.csv"
 #: keys whose string value names a data file the study reads
 FILE_KEYS = ("file", "modes_file", "compliance_file", "psd_file")
@@ -55,7 +60,7 @@ def test_there_are_shipped_studies():
             "metop_panel_fe.toml"} <= names
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(STUDIES)))
+@pytest.mark.parametrize("path", SHIPPED_CASES)
 def test_every_input_of_a_shipped_study_has_a_provenance(path):
     study = load_study(path)
     assert study.provenance, "no provenance rows"
@@ -64,7 +69,7 @@ def test_every_input_of_a_shipped_study_has_a_provenance(path):
     assert "no provenance" not in study.describe()
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(STUDIES)))
+@pytest.mark.parametrize("path", SHIPPED_CASES)
 def test_every_data_file_of_a_shipped_study_has_a_provenance_line(path):
     import tomllib
 
