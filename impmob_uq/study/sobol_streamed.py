@@ -31,7 +31,17 @@ import pandas as pd
 from ..runner import ChunkStore
 from ..runner.sobol_sums import SaltelliSums
 from ..runner.streaming import StreamRunResult, run_stream
-from ..stats.sobol import ConstantOutputWarning, SobolConvergence, ranking_table, sobol_indices_streamed_replicated
+from ..stats.sobol import (
+    ConstantOutputWarning,
+    SobolConvergence,
+    sobol_indices_streamed_replicated,
+)
+from .summaries import (
+    sobol_bands_table,
+    sobol_convergence_table,
+    sobol_interval_note,
+    sobol_rms_table,
+)
 
 __all__ = ["StreamedDesign", "StreamedSobolRun", "NOT_WRITTEN", "make_streamed_design", "run_streamed_sobol",
            "streamed_sobol_tables", "streamed_preflight", "streamed_note", "convergence_sizes"]
@@ -273,27 +283,11 @@ def streamed_sobol_tables(study, design, r, band_centers, replicates=()) -> tupl
     failed = sum(len(x.failures) for x in replicates)
     use_reps = len(replicates) >= 2 and not failed
     res = _indices([r.sums.rms] + [x.sums.rms for x in replicates], use_reps)
-    note = "Sobol' intervals: " + res.label.split(", ", 3)[-1] + "."
-    if replicates and failed:
-        note += (f" The {len(replicates)} replicate designs had {failed} failed model runs, so the "
-                 "intervals are SALib's bootstrap (too wide for a QMC design).")
-    rows = []
-    for j, c in enumerate(names):
-        df = ranking_table(res, (j,))
-        df.insert(0, "channel", c)
-        rows.append(df)
-    tables["sobol_rms"] = pd.concat(rows, ignore_index=True)
+    note = sobol_interval_note(res, len(replicates), failed)
+    tables["sobol_rms"] = sobol_rms_table(res, names)
     if r.sums.bands is not None:
-        bnames = [names[i] for i in r.band_channels]
         rb = _indices([r.sums.bands] + [x.sums.bands for x in replicates], use_reps)
-        k, nb = len(rb.names), len(band_centers)
-        tables["sobol_bands"] = pd.DataFrame({
-            "channel": np.tile(bnames, nb * k),
-            "band_center_hz": np.tile(np.repeat(band_centers, len(bnames)), k),
-            "parameter": np.repeat(rb.names, nb * len(bnames)),
-            "S1": rb.S1.reshape(-1), "S1_conf": rb.S1_conf.reshape(-1),
-            "ST": rb.ST.reshape(-1), "ST_conf": rb.ST_conf.reshape(-1),
-        })
+        tables["sobol_bands"] = sobol_bands_table(rb, [names[i] for i in r.band_channels], band_centers)
     acc = list(r.sums.second_order_columns) if r.sums.second_order is not None else _accel_columns(r.channels)
     if r.sums.second_order is not None:  # SALib's estimator and bootstrap, per unit acceleration rms
         with warnings.catch_warnings():
@@ -318,10 +312,5 @@ def streamed_sobol_tables(study, design, r, band_centers, replicates=()) -> tupl
             else _indices([r.sums.prefix[n]] + [x.sums.prefix[n] for x in replicates], use_reps)
             for n in sizes)
         conv = SobolConvergence(sizes, results)
-        parts = []
-        for jj, j in enumerate(cols):
-            df = conv.table((jj,))
-            df.insert(0, "channel", names[j])
-            parts.append(df.rename(columns={"N": "n_base"}))
-        tables["sobol_convergence"] = pd.concat(parts, ignore_index=True)
+        tables["sobol_convergence"] = sobol_convergence_table(conv, [names[j] for j in cols])
     return tables, note

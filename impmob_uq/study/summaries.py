@@ -15,8 +15,13 @@ import numpy as np
 import pandas as pd
 
 from ..stats.percentiles import SmallSampleWarning, percentiles
-from ..stats.sobol import ConstantOutputWarning, ranking_table, sobol_indices_vectorized
-from ..stats.sobol import sobol_convergence, sobol_indices_replicated
+from ..stats.sobol import (
+    ConstantOutputWarning,
+    ranking_table,
+    sobol_convergence,
+    sobol_indices_replicated,
+    sobol_indices_vectorized,
+)
 from ..stats.tolerance import (
     assumed_spread_limit,
     distribution_free_limit,
@@ -217,6 +222,48 @@ def _limit(rms, req):
 
 
 # ----------------------------------------------------------------------------- Sobol
+def sobol_interval_note(res, n_replicates: int, n_failed: int) -> str:
+    """How the Sobol' intervals of ``res`` were obtained (replicate or bootstrap), for the notes."""
+    note = "Sobol' intervals: " + res.label.split(", ", 3)[-1] + "."
+    if n_replicates and n_failed:
+        note += (f" The {n_replicates} replicate designs had {n_failed} failed model runs, so the "
+                 "intervals are SALib's bootstrap (too wide for a QMC design).")
+    return note
+
+
+def sobol_rms_table(res, names) -> pd.DataFrame:
+    """``sobol_rms``: the ranking of every parameter for each rms channel ``names[j]`` (column j)."""
+    rows = []
+    for j, c in enumerate(names):
+        df = ranking_table(res, (j,))
+        df.insert(0, "channel", c)
+        rows.append(df)
+    return pd.concat(rows, ignore_index=True)
+
+
+def sobol_bands_table(rb, band_channel_names, band_centers) -> pd.DataFrame:
+    """``sobol_bands``: S1/ST per band channel, band centre [Hz] and parameter, from the indices
+    ``rb`` of the band mean squares (columns: bands within channels)."""
+    k, nb, nc = len(rb.names), len(band_centers), len(band_channel_names)
+    return pd.DataFrame({
+        "channel": np.tile(band_channel_names, nb * k),
+        "band_center_hz": np.tile(np.repeat(band_centers, nc), k),
+        "parameter": np.repeat(rb.names, nb * nc),
+        "S1": rb.S1.reshape(-1), "S1_conf": rb.S1_conf.reshape(-1),
+        "ST": rb.ST.reshape(-1), "ST_conf": rb.ST_conf.reshape(-1),
+    })
+
+
+def sobol_convergence_table(conv, channel_names) -> pd.DataFrame:
+    """``sobol_convergence``: the convergence history of each channel ``channel_names[jj]``."""
+    parts = []
+    for jj, name in enumerate(channel_names):
+        df = conv.table((jj,))
+        df.insert(0, "channel", name)
+        parts.append(df.rename(columns={"N": "n_base"}))
+    return pd.concat(parts, ignore_index=True)
+
+
 def sobol_tables(study, design, r, band_centers, replicates=()) -> tuple[dict, str]:
     """First/total Sobol' indices of every rms channel (and of band mean squares, second order and
     convergence when available), and a note saying how the intervals were obtained.
@@ -247,30 +294,11 @@ def sobol_tables(study, design, r, band_centers, replicates=()) -> tuple[dict, s
             return sobol_indices_vectorized(first, problem, calc_second_order=second)
 
     res = indices(r.rms, [x.rms for x in replicates])
-    note = "Sobol' intervals: " + res.label.split(", ", 3)[-1] + "."
-    if replicates and failed:
-        note += (f" The {len(replicates)} replicate designs had {failed} failed model runs, so the "
-                 "intervals are SALib's bootstrap (too wide for a QMC design).")
-    rows = []
-    for j, c in enumerate(names):
-        df = ranking_table(res, (j,))
-        df.insert(0, "channel", c)
-        rows.append(df)
-    sob = pd.concat(rows, ignore_index=True)
-    tables["sobol_rms"] = sob
+    note = sobol_interval_note(res, len(replicates), failed)
+    tables["sobol_rms"] = sobol_rms_table(res, names)
     if r.band_ms is not None:
-        bnames = [names[i] for i in r.band_channels]
         rb = indices(r.band_ms.astype(float), [x.band_ms.astype(float) for x in replicates])
-        k = len(rb.names)
-        nb = len(band_centers)
-        frame = pd.DataFrame({
-            "channel": np.tile(np.repeat(bnames, 1), nb * k) if False else np.tile(bnames, nb * k),
-            "band_center_hz": np.tile(np.repeat(band_centers, len(bnames)), k),
-            "parameter": np.repeat(rb.names, nb * len(bnames)),
-            "S1": rb.S1.reshape(-1), "S1_conf": rb.S1_conf.reshape(-1),
-            "ST": rb.ST.reshape(-1), "ST_conf": rb.ST_conf.reshape(-1),
-        })
-        tables["sobol_bands"] = frame
+        tables["sobol_bands"] = sobol_bands_table(rb, [names[i] for i in r.band_channels], band_centers)
     acc = [j for j, q in enumerate(r.channels.table["quantity"]) if q == "accel"]
     if second:  # second-order indices on request: SALib's estimator, per unit acceleration rms
         from ..stats.sobol import sobol_indices
@@ -294,12 +322,7 @@ def sobol_tables(study, design, r, band_centers, replicates=()) -> tuple[dict, s
             warnings.simplefilter("ignore", ConstantOutputWarning)
             conv = sobol_convergence(r.rms[:, acc], problem, calc_second_order=second,
                                      replicates=[x.rms[:, acc] for x in replicates] if use_reps else None)
-        parts = []
-        for jj, j in enumerate(acc):
-            df = conv.table((jj,))
-            df.insert(0, "channel", names[j])
-            parts.append(df.rename(columns={"N": "n_base"}))
-        tables["sobol_convergence"] = pd.concat(parts, ignore_index=True)
+        tables["sobol_convergence"] = sobol_convergence_table(conv, [names[j] for j in acc])
     return tables, note
 
 
