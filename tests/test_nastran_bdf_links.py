@@ -219,22 +219,29 @@ def test_rotational_spring_at_a_beam_tip(tmp_path):
 
 
 @needs_ccx
-def test_offset_stiffener_on_a_shell_strip_is_the_composite_beam(tmp_path):
+@pytest.mark.parametrize("e, expect_hz", [(0.006, 10.278), (0.0, 7.457)])
+def test_stiffener_on_a_shell_strip_is_the_composite_beam(tmp_path, e, expect_hz):
     """A cantilevered aluminium strip (1 m x 40 mm x 2 mm, 40 x 2 CQUAD4, nu = 0) with a 10 mm
-    steel CBAR stiffener along its middle grid line, offset 6 mm above the strip's mid-surface
-    (WA = WB = (0, 0, 6 mm)): the first bending frequency of the composite Euler-Bernoulli beam,
-    EI = sum E_i (I_i + A_i d_i^2) about the modulus-weighted neutral axis, 10.278 Hz, to 0.5 %
-    (measured -0.02 %): the links carry the shell rotations into the offset bar."""
-    ep, tp, b, eb, e = 7.0e10, 0.002, 0.04, 2.1e11, 0.006
+    steel CBAR stiffener (nu = 0.3) along its middle grid line: the first bending frequency of the
+    composite Euler-Bernoulli beam, EI = sum E_i (I_i + A_i d_i^2) about the modulus-weighted
+    neutral axis, to 0.5 %.
+
+    * offset e = 6 mm above the mid-surface (WA = WB = (0, 0, e)): 10.278 Hz (measured -0.02 %):
+      the links carry the shell rotations into the offset bar;
+    * no offset: 7.457 Hz. The bar's ends are shell grids (knots of CalculiX's expanded elements),
+      where an isotropic nu = 0.3 bar ran +7.6 %; the converter writes the bar's material with
+      nu = 0 and G = E / (2 (1 + nu)) in its own axes there."""
+    ep, tp, b, eb = 7.0e10, 0.002, 0.04, 2.1e11
     nx = 40
     lines = [f"GRID,{j * (nx + 1) + i + 1},,{i / nx},{b * j / 2 - b / 2},0." for j in range(3) for i in range(nx + 1)]
     for j in range(2):
         for i in range(nx):
             n1 = j * (nx + 1) + i + 1
             lines.append(f"CQUAD4,{j * nx + i + 1},1,{n1},{n1 + 1},{n1 + nx + 2},{n1 + nx + 1}")
+    offsets = f"\n,,,0.,0.,{e},0.,0.,{e}" if e else ""
     for i in range(nx):
         g = nx + 2 + i
-        lines.append(f"CBAR,{1000 + i},2,{g},{g + 1},0.,1.,0.\n,,,0.,0.,{e},0.,0.,{e}")
+        lines.append(f"CBAR,{1000 + i},2,{g},{g + 1},0.,1.,0.{offsets}")
     lines.append(f"PSHELL,1,1,{tp},1\nMAT1,1,{ep},,0.,2700.\nPBARL,2,3,,BAR\n,{SIDE},{SIDE}\nMAT1,3,{eb},,0.3,{RHO}")
     lines.append(f"SPC1,1,123456,1,{nx + 2},{2 * nx + 3}")
     conv = convert_bdf(_deck(tmp_path, "\n".join(lines)), tmp_path, units="m-N-s")
@@ -243,33 +250,7 @@ def test_offset_stiffener_on_a_shell_strip_is_the_composite_beam(tmp_path):
     zn = ea @ z / ea.sum()
     ei = ep * (b * tp**3 / 12 + tp * b * zn**2) + eb * (I_BAR + A_BAR * (e - zn) ** 2)
     f_eb = 1.8751**2 / (2 * np.pi) * np.sqrt(ei / (2700 * tp * b + RHO * A_BAR))
-    assert f_eb == pytest.approx(10.278, abs=1e-3)
-    assert _freqs(conv, 2)[0] == pytest.approx(f_eb, rel=0.005)
-
-
-@needs_ccx
-def test_stiffener_on_shell_grids_without_offset_is_the_composite_beam(tmp_path):
-    """The strip above with the steel CBAR (nu = 0.3) on the middle grid line without offset: the
-    composite Euler-Bernoulli beam EI = E_p b t^3 / 12 + E_b I_b, 7.457 Hz, to 0.5 %. The bar's
-    ends are shell grids (knots of CalculiX's expanded elements), where an isotropic nu = 0.3 bar
-    ran +7.6 %; the converter writes the bar's material with nu = 0 and G = E / (2 (1 + nu)) in
-    its own axes there."""
-    ep, tp, b, eb = 7.0e10, 0.002, 0.04, 2.1e11
-    nx = 40
-    lines = [f"GRID,{j * (nx + 1) + i + 1},,{i / nx},{b * j / 2 - b / 2},0." for j in range(3) for i in range(nx + 1)]
-    for j in range(2):
-        for i in range(nx):
-            n1 = j * (nx + 1) + i + 1
-            lines.append(f"CQUAD4,{j * nx + i + 1},1,{n1},{n1 + 1},{n1 + nx + 2},{n1 + nx + 1}")
-    for i in range(nx):
-        g = nx + 2 + i
-        lines.append(f"CBAR,{1000 + i},2,{g},{g + 1},0.,1.,0.")
-    lines.append(f"PSHELL,1,1,{tp},1\nMAT1,1,{ep},,0.,2700.\nPBARL,2,3,,BAR\n,{SIDE},{SIDE}\nMAT1,3,{eb},,0.3,{RHO}")
-    lines.append(f"SPC1,1,123456,1,{nx + 2},{2 * nx + 3}")
-    conv = convert_bdf(_deck(tmp_path, "\n".join(lines)), tmp_path, units="m-N-s")
-    ei = ep * b * tp**3 / 12 + eb * I_BAR
-    f_eb = 1.8751**2 / (2 * np.pi) * np.sqrt(ei / (2700 * tp * b + RHO * A_BAR))
-    assert f_eb == pytest.approx(7.457, abs=1e-3)
+    assert f_eb == pytest.approx(expect_hz, abs=1e-3)
     assert _freqs(conv, 2)[0] == pytest.approx(f_eb, rel=0.005)
 
 
