@@ -16,6 +16,8 @@ import pytest
 
 pytest.importorskip("pyNastran")
 
+from test_nastran_laminate import _deck, _freqs  # the same deck and ccx helpers
+
 from impmob_uq.errors import InputError
 from impmob_uq.fe.calculix import parse_dat, run_ccx
 from impmob_uq.fe.nastran_bdf import BdfCardError, convert_bdf
@@ -27,16 +29,6 @@ I_BAR, A_BAR = SIDE**4 / 12, SIDE**2
 N_BARS = 40  # along x, 1 m
 
 
-def _deck(path, bulk: str, case: str = "SPC = 1\n"):
-    path.mkdir(parents=True, exist_ok=True)
-    p = path / "t.bdf"
-    p.write_text("SOL 103\nCEND\n" + case + "BEGIN BULK\n" + textwrap.dedent(bulk).strip() + "\nENDDATA\n")
-    return p
-
-
-def _freqs(conv, nev: int):
-    deck = conv.inp_path.read_text() + f"*STEP\n*FREQUENCY\n{nev}\n*END STEP\n"
-    return np.asarray(parse_dat(run_ccx(deck, timeout_s=300).dat).frequency_hz[0])
 
 
 def _beam(bars: str, spc: str) -> str:
