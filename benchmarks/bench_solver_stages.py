@@ -3,7 +3,10 @@
 The MetOp-size case of bench_solver.py (1 + 21 carrier modes, 8 units / 13 modes, 1200
 frequencies, 16 outputs: interface acceleration and force of each unit, PSD and rms), 64
 samples per call, one BLAS thread. The symmetric kernel (frequency blocks of
-``fused.FREQ_BLOCK``, real and imaginary rows vectorized over the block) is run to the end of
+``fused.FREQ_BLOCK``, each quantity a row [Re | Im] of the block, vectorized over it; the
+receptances carry omega^2 and G_res is one more column of the BLAS product, which then holds
+-A_c and A0 - R, so that there is no separate accelerance stage; the elimination works in
+place on the product's rows) is run to the end of
 each stage (``fused_transfer_functions(..., stop_after=k)``; stage 0 is the Python argument
 packing and the compiled call alone), min of repeats, interleaved so that the load of a shared
 machine hits every stage alike; the difference between consecutive stops is the stage's cost.
@@ -27,8 +30,9 @@ import impmob_uq.solver as sv
 from impmob_uq.paper_data import metop_like_system
 from impmob_uq.physics.spectral import trapezoid_weights
 
-STAGES = ((0, "setup: argument packing, compiled call"), (1, "carrier receptances (Eq. 13)"), (2, "modal sums, one BLAS product"),
-          (3, "accelerance A_c and free acceleration A0 (Eqs. 18-22)"), (4, "unit apparent masses (Eq. 16)"),
+STAGES = ((0, "setup: argument packing, compiled call"), (1, "carrier receptances x omega^2 (Eq. 13)"),
+          (2, "modal sums and G_res: A_c, A0 - R, one BLAS product"),
+          (3, "free acceleration A0 = R + ... (Eqs. 21-22)"), (4, "unit apparent masses (Eq. 16)"),
           (5, "symmetric elimination (Eq. 25)"), (6, "back substitution"), (99, "PSD outputs (Eqs. 29-30)"))
 
 

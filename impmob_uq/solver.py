@@ -36,6 +36,7 @@ rad/s^2 (there is no g of a rotation).
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from dataclasses import dataclass, field
 
@@ -127,6 +128,13 @@ class Channels:
     @property
     def names(self) -> list[str]:
         return list(self.table["channel"])
+
+    def _copy(self) -> Channels:
+        """A copy with its own table (the lookup keys, never changed after construction, shared)."""
+        c = object.__new__(Channels)
+        object.__setattr__(c, "table", self.table.copy())
+        object.__setattr__(c, "_keys", self._keys)
+        return c
 
     def index(self, unit: str | None, quantity: str, dof: str | None = None, *, mode: str | None = None) -> int:
         """Column of one channel.
@@ -266,7 +274,16 @@ def _fused_ok(units) -> bool:
 
 
 def build_channels(system: CoupledSystem, include_free: bool = True, include_modal: bool = True) -> Channels:
-    """The output channels of ``system`` (order of the PSD columns, see the module docstring)."""
+    """The output channels of ``system`` (order of the PSD columns, see the module docstring).
+
+    Built once per structure of the system (labels, units, their modes and attachments; not the
+    sample values, see :func:`_structure`); each call returns its own copy of the table.
+    """
+    return _structure(system, include_free, include_modal).channels._copy()
+
+
+def _build_channels(system: CoupledSystem, include_free: bool, include_modal: bool) -> Channels:
+    """:func:`build_channels` without the cache."""
     kind = dict(zip(system.carrier.dof_labels, system.carrier.interface_dof_kinds))
     rows = []
     used = set()
@@ -368,6 +385,52 @@ def _psd_columns(system, idx, channels, include_modal, include_free):
         scale[cols[row][ok]] = 1.0 / div_dof[ok]
     scale[modal[modal >= 0]] = 1.0 / div_modal[modal >= 0]
     return cols, modal, scale
+
+
+class _Structure:
+    """What the output bookkeeping of a solve needs that depends only on the system's structure:
+    the channels, and (lazily) the compiled kernel's PSD columns (:func:`_psd_columns`)."""
+
+    __slots__ = ("_psd_cols", "channels")
+
+    def __init__(self, channels: Channels):
+        self.channels = channels
+        self._psd_cols = None
+
+    def psd_columns(self, system, idx, include_modal, include_free):
+        if self._psd_cols is None:
+            self._psd_cols = _psd_columns(system, idx, self.channels, include_modal, include_free)
+        return self._psd_cols
+
+
+#: structure key (:func:`_structure_key`) -> :class:`_Structure`; at most _STRUCTURE_CACHE_SIZE entries
+_STRUCTURE_CACHE: dict = {}
+_STRUCTURE_CACHE_SIZE = 64
+_STRUCTURE_LOCK = threading.Lock()
+
+
+def _structure_key(system: CoupledSystem, include_free: bool, include_modal: bool) -> tuple:
+    """Everything :func:`_build_channels` and :func:`_psd_columns` read from ``system``: DOF labels
+    and kinds, and per unit its name, interface DOFs, reference DOFs (attached units) and mode
+    labels (none for a unit without modes, which need not have any)."""
+    car = system.carrier
+    units = tuple((str(u.name), tuple(u.interface_dofs), None if u.attachment is None else tuple(u.reference_dofs),
+                   tuple(u.mode_labels) if int(u.n_modes) > 0 else ()) for u in system.units)
+    return bool(include_free), bool(include_modal), tuple(car.dof_labels), tuple(car.interface_dof_kinds), units
+
+
+def _structure(system: CoupledSystem, include_free: bool, include_modal: bool) -> _Structure:
+    """The cached :class:`_Structure` of ``system`` (built on first use; a solve of samples of the
+    same model reuses it: the pandas table is the largest part of a small solve's overhead)."""
+    key = _structure_key(system, include_free, include_modal)
+    hit = _STRUCTURE_CACHE.get(key)
+    if hit is None:
+        hit = _Structure(_build_channels(system, include_free, include_modal))
+        with _STRUCTURE_LOCK:
+            while len(_STRUCTURE_CACHE) >= _STRUCTURE_CACHE_SIZE:
+                _STRUCTURE_CACHE.pop(next(iter(_STRUCTURE_CACHE)))
+            _STRUCTURE_CACHE[key] = hit
+    return hit
 
 
 def _truncation_check(system: CoupledSystem, f_max: float) -> None:
@@ -549,7 +612,8 @@ def solve(
         use_compiled = HAVE_FUSED
     h_modal = None
     s_in = exc.input_psd(f)  # SI
-    channels = build_channels(system, include_free, include_modal)
+    structure = _structure(system, include_free, include_modal)
+    channels = structure.channels._copy()
     h_unit = None
     residual = _modal_residual(system, g_res, solve_space)
     if residual is not None:
@@ -559,7 +623,7 @@ def solve(
     elif use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
         request = None
         if not keep_transfer and (exc.coherence is None or len(exc.sources) == 1):
-            request = PsdRequest(s_in, *_psd_columns(system, idx, channels, include_modal, include_free))
+            request = PsdRequest(s_in, *structure.psd_columns(system, idx, include_modal, include_free))
         h_force, h_accel, a0, h_modal, psd = _compiled_transfer(omega, car, exc, g_res, g_res_factor, system.units,
                                                                 idx, request)
         if psd is not None:  # the kernel wrote the PSDs (Eqs. 29-30) into the channel columns
@@ -870,8 +934,8 @@ def adaptive_frequency_grid(system: CoupledSystem, f_min_hz: float, f_max_hz: fl
 
     def one(s, f):  # in slices of the grid: a batched solve's memory grows with samples x frequencies
         step = max(64, _ADAPTIVE_SLICE // max(1, int(np.prod(s.carrier.natural_frequency_hz.shape[:-1]))))
-        return np.concatenate([solve(s, f[i:i + step], include_free=True, include_modal=True,
-                                     check_truncation=False).psd for i in range(0, f.size, step)], axis=-2)
+        return np.concatenate([solve(s, part, include_free=True, include_modal=True, check_truncation=False).psd
+                               for part in np.array_split(f, -(-f.size // step))], axis=-2)  # no 1-point slice
 
     def psd_of(f):
         p = one(system, f)[None]

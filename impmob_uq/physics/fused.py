@@ -17,7 +17,9 @@ Two kernels: ``_kernel`` (general block-diagonal M~, LU with partial pivoting pe
 equivalent complex-symmetric ``(M~^-1 + A_c) H_F = A0`` by elimination vectorized over blocks of
 frequencies, redoing any frequency with a weak pivot by ``_kernel``, and can write the output
 auto-PSDs (Eqs. 29-30) directly. The modal sums over all frequencies of one sample are one BLAS
-product (numba's ``np.dot``).
+product (numba's ``np.dot``); in ``_kernel_sym`` the receptances carry omega^2 and G_res is one
+more column of it, so that the product is -A_c and omega^2 sum h Q as they are, and the
+elimination works in place on its rows.
 
 The kernels take named bundles of arrays (:class:`CarrierArrays`, :class:`UnitArrays`,
 :class:`Outputs`, :class:`PsdOutputs`), unpacked at the top into the short names of the formulas.
@@ -28,6 +30,7 @@ and :func:`~impmob_uq.physics.response.response_psd`; the tests check 1e-12 agre
 fails without numba; the solver then uses numpy.
 """
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numba
@@ -262,32 +265,49 @@ def _kernel(car, units, out, status):  # pragma: no cover - compiled
                         hm_out[s, fi, mm, j] = tm[mm] * acc
 
 
-def _unit_arrays(units, block_dofs, S: int, p: int) -> UnitArrays:
-    """Concatenate the units' modal data into the kernels' :class:`UnitArrays` (batched to S)."""
-    m_tot = sum(u.n_modes for u in units)
-    dmax = max([u.n_dof for u in units] + [1])
-    uwn2 = np.empty((S, m_tot))
-    uc1 = np.empty((S, m_tot))
+def _unit_arrays(units, block_dofs, S: int, p: int, directions: bool = True) -> UnitArrays:
+    """Concatenate the units' modal data into the kernels' :class:`UnitArrays` (batched to S).
+
+    ``directions=False`` leaves ``direction`` (L_n / |L_n|, read by ``_kernel`` only) a (1, 1, 1)
+    placeholder; :func:`_with_directions` fills it in.
+    """
+    n_u = [int(u.n_modes) for u in units]
+    d_u = [int(u.n_dof) for u in units]
+    m_tot = sum(n_u)
+    dmax = max(d_u + [1])
+    mptr = np.zeros(len(units) + 1, np.int64)
+    mptr[1:] = np.cumsum(n_u)
+    fn = np.empty((S, m_tot))
+    xi = np.empty((S, m_tot))
     ul = np.zeros((S, m_tot, dmax))
-    ulhat = np.zeros((S, m_tot, dmax))
     umb = np.zeros((S, max(len(units), 1), dmax, dmax))
-    mptr = [0]
-    for b, u in enumerate(units):
-        sl = slice(mptr[-1], mptr[-1] + u.n_modes)
-        wn = 2 * np.pi * np.broadcast_to(u.natural_frequency_hz, (S, u.n_modes))
-        uwn2[:, sl] = wn**2
-        uc1[:, sl] = 2 * np.broadcast_to(u.damping_ratio, (S, u.n_modes)) * wn
-        ln = np.broadcast_to(u.participation, (S, u.n_modes, u.n_dof))
-        ul[:, sl, : u.n_dof] = ln
-        nrm = np.sqrt(np.sum(ln**2, axis=-1, keepdims=True))
-        ulhat[:, sl, : u.n_dof] = ln / np.where(nrm > 0, nrm, 1.0)
-        umb[:, b, : u.n_dof, : u.n_dof] = np.broadcast_to(u.residual_mass, (S, u.n_dof, u.n_dof))
-        mptr.append(mptr[-1] + u.n_modes)
-    bdof = np.concatenate([np.asarray(d, dtype=np.int64) for d in block_dofs]) if block_dofs else np.zeros(0, np.int64)
-    bptr = np.concatenate([[0], np.cumsum([len(d) for d in block_dofs])]).astype(np.int64)
+    for b, u in enumerate(units):  # numpy broadcasts an unbatched unit over the samples
+        m0, m1, d = mptr[b], mptr[b + 1], d_u[b]
+        fn[:, m0:m1] = u.natural_frequency_hz
+        xi[:, m0:m1] = u.damping_ratio
+        ul[:, m0:m1, :d] = u.participation
+        umb[:, b, :d, :d] = u.residual_mass
+    wn = 2 * np.pi * fn
+    uc1 = 2 * xi * wn
+    uwn2 = wn**2
+    if block_dofs:
+        bdof = np.concatenate([np.asarray(d, dtype=np.int64) for d in block_dofs])
+        lens = [len(d) for d in block_dofs]
+    else:
+        bdof, lens = np.zeros(0, np.int64), []
+    bptr = np.zeros(len(lens) + 1, np.int64)
+    bptr[1:] = np.cumsum(lens)
     dof_block = np.zeros(p, np.int64)
-    dof_block[bdof] = np.arange(len(block_dofs)).repeat([len(d) for d in block_dofs]) if block_dofs else 0
-    return UnitArrays(bdof, bptr, np.asarray(mptr, np.int64), dof_block, uwn2, uc1, ul, ulhat, umb)
+    dof_block[bdof] = np.arange(len(lens)).repeat(lens) if lens else 0
+    ua = UnitArrays(bdof, bptr, mptr, dof_block, uwn2, uc1, ul, np.zeros((1, 1, 1)), umb)
+    return _with_directions(ua) if directions else ua
+
+
+def _with_directions(ua: UnitArrays) -> UnitArrays:
+    """``ua`` with ``direction`` = L_n / |L_n| (0 for a massless mode)."""
+    ul = ua.participation
+    nrm = np.sqrt(np.sum(ul**2, axis=-1, keepdims=True))
+    return ua._replace(direction=ul / np.where(nrm > 0, nrm, 1.0))
 
 
 def _sample(arr: np.ndarray, s: int) -> np.ndarray:
@@ -298,6 +318,26 @@ def _sample(arr: np.ndarray, s: int) -> np.ndarray:
 def _sample_freqs(arr: np.ndarray, s: int, fi: np.ndarray) -> np.ndarray:
     """Frequencies ``fi`` of sample ``s`` of an (S|1, F) factor array ((1, 0): no factor)."""
     return arr if arr.shape[1] == 0 else np.ascontiguousarray(_sample(arr, s)[:, fi])
+
+
+@lru_cache(maxsize=16)
+def _triu(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(p)`` (the kernels' order of the upper triangle), made once per size."""
+    return np.triu_indices(p)
+
+
+def _modal_sym(pq: np.ndarray, g_res: np.ndarray, p: int) -> np.ndarray:
+    """The symmetric kernel's modal matrix (S|1, K, n or n + 1): ``pq`` transposed and, for a
+    nonzero residual G_res (S|1, p*p), one more column with its upper triangle (0 on the Q rows)."""
+    iu, ju = _triu(p)
+    g_tri = g_res.reshape(g_res.shape[0], p, p)[:, iu, ju]
+    if not np.any(g_tri):
+        return np.ascontiguousarray(np.swapaxes(pq, 1, 2))
+    sq, n, k = pq.shape
+    out = np.zeros((max(sq, g_tri.shape[0]), k, n + 1))
+    out[:, :, :n] = np.swapaxes(pq, 1, 2)
+    out[:, :iu.size, n] = g_tri
+    return out
 
 
 def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, block_dofs, use_symmetric=True,
@@ -342,16 +382,18 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     S = wn2.shape[0]
     nf = omega.shape[0]
     p, n_src = rr.shape
-    ua = _unit_arrays(units, block_dofs, S, p)
+    symmetric = bool(use_symmetric and all(len(d) == 1 for d in block_dofs)
+                     and sorted(int(d[0]) for d in block_dofs) == list(range(p)))
+    ua = _unit_arrays(units, block_dofs, S, p, directions=not symmetric)
     m_tot = ua.wn2.shape[1]
-    covered = sorted(int(i) for i in ua.block_dofs) == list(range(p))
-    symmetric = bool(covered and all(len(d) == 1 for d in block_dofs) and use_symmetric)
     if symmetric:  # the symmetric form adds 1 / M~ (Eq. 16): a unit without any mass needs the other form
-        mass = np.abs(ua.residual_mass[:, :, 0, 0]).copy()  # (S, n_blocks)
+        mass = np.abs(ua.residual_mass[:, :, 0, 0])  # (S, n_blocks)
+        lm = np.abs(ua.participation[:, :, 0])  # (S, m)
         for b in range(mass.shape[1]):
-            modes = slice(int(ua.mode_ptr[b]), int(ua.mode_ptr[b + 1]))
-            mass[:, b] += np.abs(ua.participation[:, modes, 0]).sum(axis=1)
+            mass[:, b] += lm[:, int(ua.mode_ptr[b]):int(ua.mode_ptr[b + 1])].sum(axis=1)
         symmetric = bool(np.all(mass > 0))
+        if not symmetric:
+            ua = _with_directions(ua)
     psd_mode = psd_request is not None and symmetric
     shape_h = (1, 1) if psd_mode else (S, nf)
     out = Outputs(*(np.empty(shape_h + (k, n_src), complex) for k in (p, p, p, m_tot)))
@@ -365,7 +407,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         pso = PsdOutputs(False, np.zeros((1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
                          np.zeros((1, 1, 1)))
     status = np.array([-1, -1], dtype=np.int64)
-    iu, ju = np.triu_indices(p)
+    iu, ju = _triu(p)
     sq = max(pp.shape[0], qq.shape[0])
     pq = np.concatenate([np.broadcast_to(pp[..., iu, ju], (sq,) + pp.shape[1:2] + iu.shape),
                          np.broadcast_to(qq.reshape(qq.shape[0], qq.shape[1], p * n_src), (sq, qq.shape[1], p * n_src))],
@@ -382,7 +424,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                         np.ascontiguousarray(np.real(rr), float))
     if symmetric:
         weak = np.zeros((S, nf), np.int8)
-        _kernel_sym(car._replace(modal=np.ascontiguousarray(np.swapaxes(pq, 1, 2))), ua, out, weak, pso,
+        _kernel_sym(car._replace(modal=_modal_sym(pq, car.g_res, p)), ua, out, weak, pso,
                     float(WEAK_PIVOT_RATIO), int(stop_after))
         for s in np.flatnonzero(weak.any(axis=1)):  # weak pivots: the pivoted kernel on those frequencies
             fi = np.flatnonzero(weak[s])
@@ -392,8 +434,8 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                                    g_res=_sample(car.g_res, s),
                                    g_res_factor_re=_sample_freqs(car.g_res_factor_re, s, fi),
                                    g_res_factor_im=_sample_freqs(car.g_res_factor_im, s, fi))
-            sub_units = ua._replace(**{k: getattr(ua, k)[s:s + 1]
-                                       for k in ("wn2", "damp_per_omega", "participation", "direction", "residual_mass")})
+            sub_units = _with_directions(ua._replace(**{k: getattr(ua, k)[s:s + 1] for k in
+                                                        ("wn2", "damp_per_omega", "participation", "residual_mass")}))
             _kernel(sub_car, sub_units, sub_out, status)
             if status[0] >= 0:
                 status[0] = s
@@ -429,29 +471,44 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     """Frequency-vectorized variant for the symmetric case (every DOF carries one 1-DOF unit).
 
     Solves (M~^-1 + A_c) H_F = A0 by unpivoted symmetric elimination with the frequency as the
-    innermost (SIMD) loop, in blocks of ``FREQ_BLOCK`` frequencies. Every per-frequency quantity
-    is a pair of float64 rows (real, imaginary) over the block, and the innermost loops run over
-    the block with few memory streams each (real and imaginary updates in separate loops), so
-    that LLVM vectorizes them within its limit of run-time alias checks (``error_model="numpy"``:
-    no Python zero-division branch in the divisions). A frequency whose pivots are weak
-    (|pivot| <= ``weak_ratio`` x largest |entry| of its row, or zero; |z| = |Re| + |Im|) is
-    flagged in ``weak[s, f]``; the caller redoes it with the pivoted kernel. With
-    ``psd_req.enabled`` the auto-PSDs of uncorrelated sources are written into ``psd_req.psd``
-    (every column: the requested ones computed, the others 0, through a channel-by-frequency
-    block buffer so that the stores are contiguous) instead of the transfer functions into ``out``:
-    |H_U|^2 = |H_F|^2 / |M~|^2 and the unit modes' |T_n H_U|^2 = |T_n|^2 |H_U|^2.
+    innermost (SIMD) loop, in blocks of ``NB = FREQ_BLOCK`` frequencies. Every per-frequency
+    quantity of a block is one float64 row of 2 NB: the real parts at [0, m), the imaginary parts
+    at [NB, NB + m) (m <= NB frequencies in the block). The real and imaginary updates share one
+    innermost loop; as the two halves of a row are a compile-time distance apart, LLVM needs no
+    run-time alias check between them and vectorizes every loop within its limit of such checks
+    (``error_model="numpy"``: no Python zero-division branch in the divisions).
+
+    The receptances (Eq. 13) carry the factor omega^2 (``w^2 h_n``), laid out per frequency
+    block like the rows above (the full blocks in ``hh``, the last one in ``hl``; its BLAS
+    product is copied into ``tail``, padded with zeros to NB frequencies so that every block
+    loop has the constant length NB, which LLVM vectorizes best), and ``car.modal`` (S|1, K, n or n + 1) may
+    end with the column of the residual G_res (upper triangle; zeros on the Q rows), whose
+    receptance row is ``w^2 r``. The one BLAS product then gives, per frequency,
+    ``B = -A_c = w^2 (sum_n h_n phi_n phi_n^T + r G_res)`` (upper triangle) and
+    ``w^2 sum_n h_n Q_n``, and everything else is done in place on its rows, with no copy: the
+    right-hand side ``A0 = R + w^2 sum h Q`` (Eqs. 21-22), then ``(B - M~^-1) y = A0``, so
+    ``y = -H_F`` (the sign is restored on the transfer-function outputs; the PSDs take |y|^2).
+    A frequency whose pivots are weak (|pivot| <= ``weak_ratio`` x largest |entry| of its row,
+    or zero; |z| = |Re| + |Im|) is flagged in ``weak[s, f]``; the caller redoes it with the
+    pivoted kernel. With ``psd_req.enabled`` the auto-PSDs of uncorrelated sources are written
+    into ``psd_req.psd`` (every column: the requested ones computed, the others 0, through a
+    channel-by-frequency block buffer so that the stores are contiguous) instead of the
+    transfer functions into ``out``: |H_U|^2 = |H_F|^2 / |M~|^2 and the unit modes'
+    |T_n H_U|^2 = |T_n|^2 |H_U|^2; the free accelerations' are taken before the elimination
+    overwrites A0.
 
     ``stop_after`` (0-6) ends each sample's work after that stage (0 nothing, 1 receptances,
-    2 modal sums, 3 accelerance and free acceleration, 4 unit apparent masses, 5 elimination,
-    6 back substitution; 7 = the outputs), for the benchmark's stage split; ``STAGE_ALL`` runs
-    everything.
+    2 modal sums, 3 free acceleration (the right-hand side, and its outputs), 4 unit apparent
+    masses, 5 elimination, 6 back substitution; 7 = the outputs), for the benchmark's stage
+    split; ``STAGE_ALL`` runs everything.
     """
-    omega, wn2, dc1, dc0, pq, gres, grf_re, grf_im, rr = car
+    omega, wn2, dc1, dc0, pq, _gres, grf_re, grf_im, rr = car
     _bdof, _bptr, mptr, dof_block, uwn2, uc1, ul, _ulhat, umb = units
     hf_out, hu_out, a0_out, hm_out = out
     psd_mode, s_in, cols, cols_modal, col_scale, psd_out = psd_req
     damped = grf_re.shape[1] > 0
     n_s, n_m = wn2.shape
+    n_h = pq.shape[2]  # n_m, or n_m + 1 with the residual's column
     n_f = omega.shape[0]
     p = rr.shape[0]
     n_src = rr.shape[1]
@@ -471,30 +528,39 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             if cols_modal[mm] >= 0:
                 want_modal = True
     nb = FREQ_BLOCK
-    w2all = np.empty(n_f)
-    for fi in range(n_f):
-        w2all[fi] = omega[fi] * omega[fi]
-    hh = np.empty((n_m, 2 * n_f))
-    kr = np.empty((n_tri, nb))
-    ki = np.empty((n_tri, nb))
-    xr = np.empty((p * n_src, nb))
-    xi = np.empty((p * n_src, nb))
-    mr = np.empty((p, nb))
-    mi = np.empty((p, nb))
-    minv = np.empty((p, nb))
-    pr = np.empty((p, nb))
-    pim = np.empty((p, nb))
-    tr = np.empty((m_u if want_modal else 1, nb))
-    ti = np.empty((m_u if want_modal else 1, nb))
+    n_blk = (n_f + nb - 1) // nb
+    m_last = n_f - nb * (n_blk - 1)  # frequencies in the last block, 1 to nb
+    wo = np.zeros((n_blk, 2 * nb))  # per block: w^2 at [0, m), w at [nb, nb + m); 0 past m
+    for fb in range(n_blk):
+        f0 = fb * nb
+        for q in range(min(nb, n_f - f0)):
+            wo[fb, q] = omega[f0 + q] * omega[f0 + q]
+            wo[fb, nb + q] = omega[f0 + q]
+    # receptances of the full blocks, and of the last one (which ends after its m_last Im parts)
+    hh = np.empty((n_h, 2 * nb * (n_blk - 1)))
+    hl = np.empty((n_h, nb + m_last))
+    for q in range(m_last, nb):
+        for n in range(n_h):
+            hl[n, q] = 0.0
+    if n_h > n_m and not damped:  # the residual's row: w^2 r with r = 1
+        for fb in range(n_blk):
+            h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * nb] if fb < n_blk - 1 else hl[n_m]
+            for q in range(min(nb, n_f - fb * nb)):
+                h[q] = wo[fb, q]
+                h[nb + q] = 0.0
+    # the last block padded to nb frequencies (0 past m_last): every block loop runs over nb
+    tail = np.zeros((pq.shape[1], 2 * nb))
+    mc = np.empty((p, 2 * nb))  # unit apparent masses M~_i
+    minv = np.empty((p, nb))  # 1 / |M~_i|^2
+    pc = np.empty((p, 2 * nb))  # 1 / pivot
+    tt = np.empty((m_u if want_modal else 1, 2 * nb))  # unit modal transmissibilities T_n
     rowmax = np.empty(nb)
     wk = np.empty(nb)
-    fcr = np.empty(nb)
-    fci = np.empty(nb)
+    fc = np.empty(2 * nb)
     acc = np.empty(nb)
-    acc2 = np.empty(nb)
     n_ch = psd_out.shape[2]
     ob = np.zeros((n_ch if psd_mode else 1, nb))  # a block of PSD columns; unrequested ones stay 0
-    sin_t = np.empty((n_src, n_f))  # source PSDs, frequency contiguous
+    sin_t = np.zeros((n_src, nb * n_blk))  # source PSDs, frequency contiguous, 0 past n_f
     for j in range(n_src):
         for fi in range(n_f):
             sin_t[j, fi] = s_in[fi, j] if psd_mode else 0.0
@@ -502,161 +568,164 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
         if stop_after == 0:
             continue
         sp = s if pq.shape[0] > 1 else 0
-        sg = s if gres.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
-        for n in range(n_m):  # Eq. (13) receptances, layout (mode, [Re | Im] x frequency)
+        for n in range(n_m):  # Eq. (13) receptances times w^2, per block [Re | Im]
             a = wn2[s, n]
             b1 = dc1[s, n]
             b0 = dc0[s, n]
-            hr = hh[n, :n_f]
-            hi = hh[n, n_f:]
-            for fi in range(n_f):
-                dr = a - w2all[fi]
-                di = b1 * omega[fi] + b0
-                inv = 1.0 / (dr * dr + di * di)
-                hr[fi] = dr * inv
-                hi[fi] = -di * inv
+            for fb in range(n_blk):
+                m = min(nb, n_f - fb * nb)
+                h = hh[n, 2 * nb * fb:2 * nb * fb + 2 * nb] if fb < n_blk - 1 else hl[n]
+                w = wo[fb]
+                for q in range(m):
+                    w2 = w[q]
+                    dr = a - w2
+                    di = b1 * w[nb + q] + b0
+                    inv = w2 / (dr * dr + di * di)
+                    h[q] = dr * inv
+                    h[nb + q] = -di * inv
+        if n_h > n_m and damped:  # the damped residual's row w^2 r
+            for fb in range(n_blk):
+                f0 = fb * nb
+                m = min(nb, n_f - f0)
+                h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * nb] if fb < n_blk - 1 else hl[n_m]
+                w = wo[fb]
+                g_r = grf_re[sr, f0:f0 + m]
+                g_i = grf_im[sr, f0:f0 + m]
+                for q in range(m):
+                    h[q] = w[q] * g_r[q]
+                    h[nb + q] = w[q] * g_i[q]
         if stop_after == 1:
             continue
-        mod = np.dot(pq[sp], hh)  # (n_tri + p n_src, 2 n_f)
+        # (n_tri + p n_src, n_col): rows B = -A_c (upper triangle), then w^2 sum_n h_n Q_n
+        last = np.dot(pq[sp], hl)
+        mod = np.dot(pq[sp], hh) if n_blk > 1 else last
+        for t in range(tail.shape[0]):
+            for q in range(m_last):
+                tail[t, q] = last[t, q]
+                tail[t, nb + q] = last[t, nb + q]
+            for q in range(m_last, nb):  # the padding (rewritten: the elimination leaves junk)
+                tail[t, q] = 0.0
+                tail[t, nb + q] = 0.0
         if stop_after == 2:
             continue
-        for f0 in range(0, n_f, nb):
+        for fb in range(n_blk):
+            f0 = fb * nb
             m = min(nb, n_f - f0)
-            w2 = w2all[f0:f0 + m]
-            om = omega[f0:f0 + m]
-            # carrier accelerance (upper triangle) and free acceleration (the right-hand side)
-            for t_i in range(p):
-                for t_l in range(t_i, p):
-                    t = tri[t_i, t_l]
-                    g = gres[sg, t_i * p + t_l]
-                    src_r = mod[t, f0:f0 + m]
-                    src_i = mod[t, n_f + f0:n_f + f0 + m]
-                    dst_r = kr[t]
-                    dst_i = ki[t]
-                    if damped:
-                        g_r = grf_re[sr, f0:f0 + m]
-                        g_i = grf_im[sr, f0:f0 + m]
-                        for q in range(m):
-                            dst_r[q] = -w2[q] * (src_r[q] + g * g_r[q])
-                        for q in range(m):
-                            dst_i[q] = -w2[q] * (src_i[q] + g * g_i[q])
-                    else:
-                        for q in range(m):
-                            dst_r[q] = -w2[q] * (src_r[q] + g)
-                        for q in range(m):
-                            dst_i[q] = -w2[q] * src_i[q]
+            src = mod if fb < n_blk - 1 else tail
+            c0 = 2 * nb * fb if fb < n_blk - 1 else 0
+            c1 = c0 + 2 * nb
+            w = wo[fb]
+            # free acceleration A0 = R + w^2 sum_n h_n Q_n (Eqs. 21-22), in place: the right-hand side
             for r in range(p * n_src):
                 r0 = rr[r // n_src, r % n_src]
-                src_r = mod[n_tri + r, f0:f0 + m]
-                src_i = mod[n_tri + r, n_f + f0:n_f + f0 + m]
-                dst_r = xr[r]
-                dst_i = xi[r]
-                for q in range(m):
-                    dst_r[q] = r0 + w2[q] * src_r[q]
-                for q in range(m):
-                    dst_i[q] = w2[q] * src_i[q]
+                if r0 != 0.0:
+                    x = src[n_tri + r, c0:c1]
+                    for q in range(nb):
+                        x[q] += r0
+            if psd_mode:  # the free accelerations' PSDs now: the elimination overwrites A0
+                for i in range(p):
+                    cz = cols[2, i]
+                    if cz >= 0:
+                        o = ob[cz]
+                        for q in range(nb):
+                            o[q] = 0.0
+                        for j in range(n_src):
+                            x = src[n_tri + i * n_src + j, c0:c1]
+                            sj = sin_t[j, f0:f0 + nb]
+                            for q in range(nb):
+                                o[q] += (x[q] * x[q] + x[nb + q] * x[nb + q]) * sj[q]
+                        sc = col_scale[cz]
+                        for q in range(nb):
+                            o[q] *= sc
+            else:
+                for i in range(p):
+                    for j in range(n_src):
+                        x = src[n_tri + i * n_src + j, c0:c1]
+                        for q in range(m):
+                            a0_out[s, f0 + q, i, j] = complex(x[q], x[nb + q])
             if stop_after == 3:
                 continue
-            # unit apparent masses M~_i (Eq. 16) and K_ii += 1 / M~_i
+            # unit apparent masses M~_i (Eq. 16) and B_ii -= 1 / M~_i
             for i in range(p):
                 b = dof_block[i]
-                m_r = mr[i]
-                m_i = mi[i]
+                mt = mc[i]
                 mb = umb[s, b, 0, 0]
-                for q in range(m):
-                    m_r[q] = mb
-                    m_i[q] = 0.0
+                for q in range(nb):
+                    mt[q] = mb
+                    mt[nb + q] = 0.0
                 for mm in range(mptr[b], mptr[b + 1]):
                     a = uwn2[s, mm]
-                    c1 = uc1[s, mm]
+                    c1m = uc1[s, mm]
                     l2 = ul[s, mm, 0] * ul[s, mm, 0]
                     if want_modal:
-                        t_r = tr[mm]
-                        t_i = ti[mm]
-                        for q in range(m):
-                            dr = a - w2[q]
-                            di = c1 * om[q]
+                        tn = tt[mm]
+                        for q in range(nb):
+                            dr = a - w[q]
+                            di = c1m * w[nb + q]
                             inv = 1.0 / (dr * dr + di * di)
                             ta = (a * dr + di * di) * inv
                             tb = (di * dr - a * di) * inv
-                            t_r[q] = ta
-                            t_i[q] = tb
-                            m_r[q] += l2 * ta
-                            m_i[q] += l2 * tb
+                            tn[q] = ta
+                            tn[nb + q] = tb
+                            mt[q] += l2 * ta
+                            mt[nb + q] += l2 * tb
                     else:
-                        for q in range(m):
-                            dr = a - w2[q]
-                            di = c1 * om[q]
+                        for q in range(nb):
+                            dr = a - w[q]
+                            di = c1m * w[nb + q]
                             inv = 1.0 / (dr * dr + di * di)
-                            m_r[q] += l2 * ((a * dr + di * di) * inv)
-                            m_i[q] += l2 * ((di * dr - a * di) * inv)
-                t = tri[i, i]
+                            mt[q] += l2 * ((a * dr + di * di) * inv)
+                            mt[nb + q] += l2 * ((di * dr - a * di) * inv)
                 mv = minv[i]
-                d_r = kr[t]
-                d_i = ki[t]
-                for q in range(m):
-                    inv = 1.0 / (m_r[q] * m_r[q] + m_i[q] * m_i[q])
+                d = src[tri[i, i], c0:c1]
+                for q in range(nb):
+                    inv = 1.0 / (mt[q] * mt[q] + mt[nb + q] * mt[nb + q])
                     mv[q] = inv
-                    d_r[q] += m_r[q] * inv
-                    d_i[q] -= m_i[q] * inv
+                    d[q] -= mt[q] * inv
+                    d[nb + q] += mt[nb + q] * inv
             if stop_after == 4:
                 continue
             # unpivoted symmetric elimination, frequency innermost
-            for q in range(m):
+            for q in range(nb):
                 wk[q] = 0.0
             for c in range(p):
-                for q in range(m):
+                for q in range(nb):
                     rowmax[q] = 0.0
                 for l in range(c + 1, p):
-                    t = tri[c, l]
-                    a_r = kr[t]
-                    a_i = ki[t]
-                    for q in range(m):
-                        v = abs(a_r[q]) + abs(a_i[q])
-                        rowmax[q] = max(rowmax[q], v)
-                tc = tri[c, c]
-                a_r = kr[tc]
-                a_i = ki[tc]
-                p_r = pr[c]
-                p_i = pim[c]
-                for q in range(m):
-                    a = a_r[q]
-                    bb = a_i[q]
+                    a_ = src[tri[c, l], c0:c1]
+                    for q in range(nb):
+                        rowmax[q] = max(rowmax[q], abs(a_[q]) + abs(a_[nb + q]))
+                a_ = src[tri[c, c], c0:c1]
+                pv = pc[c]
+                for q in range(nb):
+                    a = a_[q]
+                    bb = a_[nb + q]
                     v = abs(a) + abs(bb)
                     ok = (v > weak_ratio * rowmax[q]) & (v != 0.0)
                     wk[q] += 0.0 if ok else 1.0
                     a = a if ok else 1.0
                     bb = bb if ok else 0.0
                     inv = 1.0 / (a * a + bb * bb)
-                    p_r[q] = a * inv
-                    p_i[q] = -bb * inv
+                    pv[q] = a * inv
+                    pv[nb + q] = -bb * inv
                 for i in range(c + 1, p):
-                    tci = tri[c, i]
-                    a_r = kr[tci]
-                    a_i = ki[tci]
-                    for q in range(m):  # fct = K[c, i] / K[c, c] (= K[i, c] / K[c, c] by symmetry)
-                        fcr[q] = a_r[q] * p_r[q] - a_i[q] * p_i[q]
-                    for q in range(m):
-                        fci[q] = a_r[q] * p_i[q] + a_i[q] * p_r[q]
-                    for l in range(i, p):  # K[i, l] -= fct K[c, l]
-                        u_r = kr[tri[c, l]]
-                        u_i = ki[tri[c, l]]
-                        d_r = kr[tri[i, l]]
-                        d_i = ki[tri[i, l]]
-                        for q in range(m):
-                            d_r[q] -= fcr[q] * u_r[q] - fci[q] * u_i[q]
-                        for q in range(m):
-                            d_i[q] -= fcr[q] * u_i[q] + fci[q] * u_r[q]
+                    a_ = src[tri[c, i], c0:c1]
+                    for q in range(nb):  # fct = B[c, i] / B[c, c] (= B[i, c] / B[c, c] by symmetry)
+                        fc[q] = a_[q] * pv[q] - a_[nb + q] * pv[nb + q]
+                        fc[nb + q] = a_[q] * pv[nb + q] + a_[nb + q] * pv[q]
+                    for l in range(i, p):  # B[i, l] -= fct B[c, l]
+                        u = src[tri[c, l], c0:c1]
+                        d = src[tri[i, l], c0:c1]
+                        for q in range(nb):
+                            d[q] -= fc[q] * u[q] - fc[nb + q] * u[nb + q]
+                            d[nb + q] -= fc[q] * u[nb + q] + fc[nb + q] * u[q]
                     for j in range(n_src):
-                        u_r = xr[c * n_src + j]
-                        u_i = xi[c * n_src + j]
-                        d_r = xr[i * n_src + j]
-                        d_i = xi[i * n_src + j]
-                        for q in range(m):
-                            d_r[q] -= fcr[q] * u_r[q] - fci[q] * u_i[q]
-                        for q in range(m):
-                            d_i[q] -= fcr[q] * u_i[q] + fci[q] * u_r[q]
+                        u = src[n_tri + c * n_src + j, c0:c1]
+                        d = src[n_tri + i * n_src + j, c0:c1]
+                        for q in range(nb):
+                            d[q] -= fc[q] * u[q] - fc[nb + q] * u[nb + q]
+                            d[nb + q] -= fc[q] * u[nb + q] + fc[nb + q] * u[q]
             for q in range(m):
                 weak[s, f0 + q] = 1 if wk[q] > 0.0 else 0
             if stop_after == 5:
@@ -664,79 +733,54 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             # back substitution
             for j in range(n_src):
                 for i in range(p - 1, -1, -1):
-                    d_r = xr[i * n_src + j]
-                    d_i = xi[i * n_src + j]
+                    d = src[n_tri + i * n_src + j, c0:c1]
                     for l in range(i + 1, p):
-                        t = tri[i, l]
-                        a_r = kr[t]
-                        a_i = ki[t]
-                        u_r = xr[l * n_src + j]
-                        u_i = xi[l * n_src + j]
-                        for q in range(m):
-                            d_r[q] -= a_r[q] * u_r[q] - a_i[q] * u_i[q]
-                        for q in range(m):
-                            d_i[q] -= a_r[q] * u_i[q] + a_i[q] * u_r[q]
-                    p_r = pr[i]
-                    p_i = pim[i]
-                    for q in range(m):
-                        a = d_r[q]
-                        bb = d_i[q]
-                        d_r[q] = a * p_r[q] - bb * p_i[q]
-                        d_i[q] = a * p_i[q] + bb * p_r[q]
+                        a_ = src[tri[i, l], c0:c1]
+                        u = src[n_tri + l * n_src + j, c0:c1]
+                        for q in range(nb):
+                            d[q] -= a_[q] * u[q] - a_[nb + q] * u[nb + q]
+                            d[nb + q] -= a_[q] * u[nb + q] + a_[nb + q] * u[q]
+                    pv = pc[i]
+                    for q in range(nb):
+                        a = d[q]
+                        bb = d[nb + q]
+                        d[q] = a * pv[q] - bb * pv[nb + q]
+                        d[nb + q] = a * pv[nb + q] + bb * pv[q]
             if stop_after == 6:
                 continue
-            # outputs: H_F = x, H_U = x / M~, modal T_n H_U
+            # outputs: H_F = -y, H_U = H_F / M~, modal T_n H_U
             if psd_mode:  # auto-PSDs of uncorrelated sources (Eqs. 29-30) straight into channel columns
                 for i in range(p):
                     b = dof_block[i]
-                    for q in range(m):
+                    for q in range(nb):
                         acc[q] = 0.0
                     for j in range(n_src):
-                        d_r = xr[i * n_src + j]
-                        d_i = xi[i * n_src + j]
-                        sj = sin_t[j, f0:f0 + m]
-                        for q in range(m):
-                            acc[q] += (d_r[q] * d_r[q] + d_i[q] * d_i[q]) * sj[q]
+                        d = src[n_tri + i * n_src + j, c0:c1]
+                        sj = sin_t[j, f0:f0 + nb]
+                        for q in range(nb):
+                            acc[q] += (d[q] * d[q] + d[nb + q] * d[nb + q]) * sj[q]
                     ca = cols[0, i]
                     cf = cols[1, i]
-                    c0 = cols[2, i]
                     mv = minv[i]
                     if cf >= 0:
                         sc = col_scale[cf]
                         o = ob[cf]
-                        for q in range(m):
+                        for q in range(nb):
                             o[q] = acc[q] * sc
                     if ca >= 0:
                         sc = col_scale[ca]
                         o = ob[ca]
-                        for q in range(m):
+                        for q in range(nb):
                             o[q] = acc[q] * mv[q] * sc
                     if want_modal:
                         for mm in range(mptr[b], mptr[b + 1]):
                             cm = cols_modal[mm]
                             if cm >= 0:
                                 sc = col_scale[cm]
-                                t_r = tr[mm]
-                                t_i = ti[mm]
+                                tn = tt[mm]
                                 o = ob[cm]
-                                for q in range(m):
-                                    o[q] = ((t_r[q] * t_r[q] + t_i[q] * t_i[q]) * (acc[q] * mv[q])) * sc
-                    if c0 >= 0:
-                        for q in range(m):
-                            acc2[q] = 0.0
-                        for j in range(n_src):
-                            r0 = rr[i, j]
-                            src_r = mod[n_tri + i * n_src + j, f0:f0 + m]
-                            src_i = mod[n_tri + i * n_src + j, n_f + f0:n_f + f0 + m]
-                            sj = sin_t[j, f0:f0 + m]
-                            for q in range(m):
-                                a = r0 + w2[q] * src_r[q]
-                                bb = w2[q] * src_i[q]
-                                acc2[q] += (a * a + bb * bb) * sj[q]
-                        sc = col_scale[c0]
-                        o = ob[c0]
-                        for q in range(m):
-                            o[q] = acc2[q] * sc
+                                for q in range(nb):
+                                    o[q] = ((tn[q] * tn[q] + tn[nb + q] * tn[nb + q]) * (acc[q] * mv[q])) * sc
                 for q in range(m):  # the block's rows of the (frequency, channel) output
                     for c in range(n_ch):
                         psd_out[s, f0 + q, c] = ob[c, q]
@@ -744,23 +788,17 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             # complex transfer functions
             for i in range(p):
                 b = dof_block[i]
-                m_r = mr[i]
-                m_i = mi[i]
+                mt = mc[i]
                 mv = minv[i]
                 for j in range(n_src):
-                    d_r = xr[i * n_src + j]
-                    d_i = xi[i * n_src + j]
-                    r0 = rr[i, j]
-                    src_r = mod[n_tri + i * n_src + j, f0:f0 + m]
-                    src_i = mod[n_tri + i * n_src + j, n_f + f0:n_f + f0 + m]
+                    d = src[n_tri + i * n_src + j, c0:c1]
                     for q in range(m):
-                        fr = d_r[q]
-                        fim = d_i[q]
-                        ur = (fr * m_r[q] + fim * m_i[q]) * mv[q]
-                        ui = (fim * m_r[q] - fr * m_i[q]) * mv[q]
+                        fr = -d[q]
+                        fim = -d[nb + q]
+                        ur = (fr * mt[q] + fim * mt[nb + q]) * mv[q]
+                        ui = (fim * mt[q] - fr * mt[nb + q]) * mv[q]
                         hf_out[s, f0 + q, i, j] = complex(fr, fim)
                         hu_out[s, f0 + q, i, j] = complex(ur, ui)
-                        a0_out[s, f0 + q, i, j] = complex(r0 + w2[q] * src_r[q], w2[q] * src_i[q])
                         for mm in range(mptr[b], mptr[b + 1]):
-                            hm_out[s, f0 + q, mm, j] = complex(tr[mm, q] * ur - ti[mm, q] * ui,
-                                                               tr[mm, q] * ui + ti[mm, q] * ur)
+                            hm_out[s, f0 + q, mm, j] = complex(tt[mm, q] * ur - tt[mm, nb + q] * ui,
+                                                               tt[mm, q] * ui + tt[mm, nb + q] * ur)
