@@ -60,25 +60,27 @@ def _solve(system, f):
     """PSDs in slices of the grid (memory of a batched solve grows with samples x frequencies)."""
     n = int(np.prod(system.carrier.natural_frequency_hz.shape[:-1]))
     step = max(64, 4096 // max(n, 1))
-    return np.concatenate([solve(system, f[i:i + step], check_truncation=False).psd for i in range(0, f.size, step)],
-                          axis=-2)
+    return np.concatenate([solve(system, part, check_truncation=False).psd
+                           for part in np.array_split(f, -(-f.size // step))], axis=-2)  # no 1-point slice
 
 
 def _rows(systems, f):
     return np.concatenate([_solve(s, f).reshape((-1, f.size) + _solve(s, f[:2]).shape[-1:]) for s in systems])
 
 
-def _errors(f, p, f_ref, p_ref, bands):
-    """Per row: largest relative rms error and band error (relative to max(band, 1 % total))."""
-    e = np.max(np.abs(rms(f, p, axis=-2) / rms(f_ref, p_ref, axis=-2) - 1), axis=-1)
+def _errors(f, p, f_ref, p_ref, bands, quadrature="trapezoid"):
+    """Per row: largest relative rms error and band error (relative to max(band, 1 % total)) of
+    the rule ``quadrature`` on ``f`` against the trapezoid rule on the fine grid ``f_ref``."""
+    e = np.max(np.abs(rms(f, p, axis=-2, quadrature=quadrature) / rms(f_ref, p_ref, axis=-2) - 1), axis=-1)
     if bands is None:
         return e, np.zeros_like(e)
-    ref_b, got_b = band_mean_square(f_ref, p_ref, bands, axis=-2), band_mean_square(f, p, bands, axis=-2)
+    ref_b = band_mean_square(f_ref, p_ref, bands, axis=-2)
+    got_b = band_mean_square(f, p, bands, axis=-2, quadrature=quadrature)
     ms = np.trapezoid(p_ref, f_ref, axis=-2)[:, None]
     return e, np.max(np.abs(got_b - ref_b) / np.maximum(ref_b, 1e-2 * ms), axis=(1, 2))
 
 
-def _other_kind(name):
+def _other_kind(name, quadrature="trapezoid"):
     """(system, fixed grid, FrequencySettings) of the two_dof and metop_panel_fe studies."""
     from impmob_uq.io.carrier_file import read_carrier
     from impmob_uq.model import Carrier, CoupledSystem, EquipmentUnit, Excitation
@@ -98,26 +100,29 @@ def _other_kind(name):
                                Excitation.base(FlatSpectrum()), use_residual=True)
         fixed = f1 * np.geomspace(fc.omega_min, fc.omega_max, fc.omega_count)
         return system, fixed, FrequencySettings(float(fixed[0]), float(fixed[-1]), MAX_POINTS, "adaptive",
-                                                pilot_samples=0)
+                                                pilot_samples=0, quadrature=quadrature)
     st = load_study(STUDIES / f"{name}.toml")
     folder = ROOT / "results" / "metop_panel_fe"
     carrier, _ = read_carrier(folder / "metop_panel_carrier.json")
     system = CoupledSystem(carrier, list(st.units), Excitation.base(FlatSpectrum(), "z"), use_residual=True)
     fixed = pd.read_csv(folder / "calculix_coupled_frf.csv")["f_hz"].to_numpy(dtype=float)
     an = st.analysis
-    return system, fixed, FrequencySettings(an.f_min_hz, an.f_max_hz, MAX_POINTS, "adaptive", pilot_samples=0)
+    return system, fixed, FrequencySettings(an.f_min_hz, an.f_max_hz, MAX_POINTS, "adaptive", pilot_samples=0,
+                                            quadrature=quadrature)
 
 
-def study_row(name, n_held=32, fine_points=FINE):
-    """One row of the table (a dict)."""
+def study_row(name, n_held=32, fine_points=FINE, quadrature="trapezoid", tolerance=None):
+    """One row of the table (a dict); the adaptive grid is sized with ``quadrature`` and its
+    errors are those of that rule (the fixed grid's: the trapezoid rule's)."""
     if name in ("two_dof", "metop_panel_fe/metop_panel_fe"):
-        system, fixed, fr = _other_kind(name)
+        system, fixed, fr = _other_kind(name, quadrature)
         space = targets = None
     else:
         st = load_study(STUDIES / f"{name}.toml")
         system, fixed = st.system, np.asarray(st.f_hz)
         space, targets = st.space, st.parameter_targets
-        fr = replace(st.frequency, spacing="adaptive", points=MAX_POINTS)
+        fr = replace(st.frequency, spacing="adaptive", points=MAX_POINTS, quadrature=quadrature)
+    fr = fr if tolerance is None else replace(fr, tolerance=tolerance)
     t = time.perf_counter()
     g = fr.adaptive(system, space, targets)
     seconds = time.perf_counter() - t
@@ -133,7 +138,7 @@ def study_row(name, n_held=32, fine_points=FINE):
     fine = np.geomspace(fr.min_hz, fr.max_hz, fine_points)
     rows = [system] + ([] if pilot is None else [pilot])
     p_fine = _rows(rows, fine)
-    e, b = _errors(g.f_hz, _rows(rows, g.f_hz), fine, p_fine, bands)
+    e, b = _errors(g.f_hz, _rows(rows, g.f_hz), fine, p_fine, bands, quadrature)
     # the fixed grid may not span the adaptive range exactly (CalculiX's grid): its own fine grid
     fine_x = np.geomspace(fixed[0], fixed[-1], fine_points)
     bands_x = octave_bands(fixed[0], fixed[-1], 3)
@@ -146,14 +151,14 @@ def study_row(name, n_held=32, fine_points=FINE):
            "pilot_rows": g.n_rows}
     if held is not None:
         ph = _solve(held, fine)
-        eh, _ = _errors(g.f_hz, _solve(held, g.f_hz), fine, ph, None)
+        eh, _ = _errors(g.f_hz, _solve(held, g.f_hz), fine, ph, None, quadrature)
         exh, _ = _errors(fixed, _solve(held, fixed), fine, ph, None)
         out.update(held_max=float(eh.max()), over_est=float(np.mean(eh > g.rms_error)), fixed_held=float(exh.max()),
                    held_p95=float(np.quantile(eh, 0.95)))
     return out
 
 
-def main(names=ALL, n_held=32):
+def main(names=ALL, n_held=32, quadrature="trapezoid", tolerance=None):
     head = (f"{'study':<32} {'fixed':>5} {'adapt':>5} {'/fixed':>6} {'/1200':>5} {'est':>7} {'true':>7} "
             f"{'check':>7} {'held max':>8} {'>est':>5} {'fixed held':>10} {'band est':>8} {'band true':>9} "
             f"{'fixed band':>10} {'pl':>2} {'nom':>4} {'s':>6}")
@@ -161,7 +166,8 @@ def main(names=ALL, n_held=32):
     rows = []
     for name in names:
         acoustic = "acoustic" in name  # ~3 ms per frequency: fewer held-out samples, a coarser fine grid
-        r = study_row(name, n_held=min(n_held, 4) if acoustic else n_held, fine_points=16000 if acoustic else FINE)
+        r = study_row(name, n_held=min(n_held, 4) if acoustic else n_held, fine_points=16000 if acoustic else FINE,
+                      quadrature=quadrature, tolerance=tolerance)
         rows.append(r)
         print(f"{r['study']:<32} {r['fixed']:5d} {r['adaptive']:5d} {r['per_fixed']:6.2f} {r['per_1200']:5.2f} "
               f"{r['est']:7.1e} {r['true']:7.1e} {r['check']:7.1e} {r['held_max']:8.1e} {r['over_est']:5.2f} "
@@ -175,5 +181,9 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("studies", nargs="*", default=list(ALL))
     ap.add_argument("--held", type=int, default=32, help="held-out samples per study (default 32)")
+    ap.add_argument("--quadrature", choices=("trapezoid", "peak"), default="trapezoid",
+                    help="rule the adaptive grid is sized with and measured by (default trapezoid)")
+    ap.add_argument("--tolerance", type=float, default=None,
+                    help="rms tolerance the adaptive grid is sized with (default the study's, 1e-3)")
     a = ap.parse_args()
-    main(tuple(a.studies), a.held)
+    main(tuple(a.studies), a.held, a.quadrature, a.tolerance)

@@ -1,7 +1,9 @@
 """Adaptive analysis grid: as few points as the coupled response needs (issue 15 item 3).
 
 The rms and band mean squares of computed spectra are trapezoid integrals on the analysis grid
-(:mod:`impmob_uq.physics.spectral`); the grid is the only freedom. The numerics behind it:
+(:mod:`impmob_uq.physics.spectral`), or, with ``quadrature="peak"``, the peak-corrected trapezoid
+rule, whose errors the search below measures instead (the placement is the same); the grid is the
+only freedom. The numerics behind it:
 
 * **Uniform steps of a smooth map converge exponentially.** Write the grid as ``ln f = U(t)`` at
   integer ``t``. The trapezoid sum in f weighs point i by ``(f[i+1] - f[i-1]) / 2``, which is
@@ -52,7 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from .spectral import band_mean_square, trapezoid_weights
+from .spectral import QUADRATURES, band_mean_square, peak_corrections, trapezoid_weights
 
 #: default relative tolerance on the rms of every channel (mean squares: twice it)
 DEFAULT_TOLERANCE = 1e-3
@@ -136,11 +138,13 @@ def _as_batch(psd, n_f):
     return a.reshape((-1,) + a.shape[-2:])  # (B, F, C)
 
 
-def _mean_squares(f, p, edges):
-    """Trapezoid mean squares (B, C) and band mean squares (B, n_bands, C) on the grid f, as the
-    study computes them (:mod:`impmob_uq.physics.spectral`)."""
+def _mean_squares(f, p, edges, quadrature="trapezoid"):
+    """Mean squares (B, C) and band mean squares (B, n_bands, C) on the grid f by ``quadrature``,
+    as the study computes them (:mod:`impmob_uq.physics.spectral`)."""
     total = np.einsum("bfc,f->bc", p, trapezoid_weights(f))
-    return total, None if edges is None else band_mean_square(f, p, edges, axis=-2)
+    if quadrature == "peak":
+        total = total + peak_corrections(f, p, axis=-2)[0]
+    return total, None if edges is None else band_mean_square(f, p, edges, axis=-2, quadrature=quadrature)
 
 
 def _dedupe(f):
@@ -233,8 +237,8 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
                   band_edges_hz=None, reference_points: int = REFERENCE_POINTS, max_points: int | None = None,
                   band_floor: float = BAND_FLOOR, band_tolerance: float | None = DEFAULT_BAND_TOLERANCE,
                   placement: str = DEFAULT_PLACEMENT, base_step: float = BASE_STEP,
-                  smooth_width: float = SMOOTH_WIDTH, check_of=None) -> AdaptiveGrid:
-    """The smallest grid on [f_min_hz, f_max_hz] on which the trapezoid rms of every channel of
+                  smooth_width: float = SMOOTH_WIDTH, check_of=None, quadrature: str = "trapezoid") -> AdaptiveGrid:
+    """The smallest grid on [f_min_hz, f_max_hz] on which the rms (by ``quadrature``) of every channel of
     every row of ``psd_of`` is within ``tolerance`` (relative) of its value on the reference
     grid; every band mean square within ``band_tolerance`` if that is given (module docstring).
 
@@ -266,6 +270,9 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         Like ``psd_of``, for held-out check rows (e.g. other samples): evaluated on the reference
         grid and on the chosen grid only, their errors are reported (``check_rms_errors``), not
         bound.
+    quadrature : {"trapezoid", "peak"}
+        The rule of the rms and band mean squares on the grid (the reference's too):
+        :func:`~impmob_uq.physics.spectral.mean_square`.
 
     Returns
     -------
@@ -280,6 +287,8 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         raise InputError(f"adaptive_grid: band_tolerance {band_tolerance!r}; expected None or 0 < band_tolerance < 1")
     if placement not in PLACEMENTS:
         raise InputError(f"adaptive_grid: placement {placement!r}; expected one of {list(PLACEMENTS)}")
+    if quadrature not in QUADRATURES:
+        raise InputError(f"adaptive_grid: quadrature {quadrature!r}; expected one of {list(QUADRATURES)}")
     if int(reference_points) < 100:
         raise InputError(f"adaptive_grid: reference_points {reference_points!r}; expected at least 100")
     n_max = int(reference_points) // 4 if max_points is None else int(max_points)
@@ -295,7 +304,7 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         edges = edges[edges[:, 1] > edges[:, 0]]
     f_ref = _reference_grid(fmin, fmax, reference_points, edges)
     p_ref = _as_batch(psd_of(f_ref), f_ref.size)
-    ms_ref, band_ref = _mean_squares(f_ref, p_ref, edges)
+    ms_ref, band_ref = _mean_squares(f_ref, p_ref, edges, quadrature)
     scale = np.where(ms_ref > 0, ms_ref, np.inf)
     base = None if edges is None else np.maximum(band_ref, band_floor * ms_ref[:, None, :])
     base = None if base is None else np.where(base > 0, base, np.inf)
@@ -313,7 +322,7 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
 
     def errors(make, n):
         f = make(n)
-        ms, band = _mean_squares(f, _as_batch(psd_of(f), f.size), edges)
+        ms, band = _mean_squares(f, _as_batch(psd_of(f), f.size), edges, quadrature)
         rows = np.max(np.abs(np.sqrt(ms / scale) - 1.0), axis=-1, initial=0.0)
         brows = np.zeros(rows.size) if edges is None else np.max(np.abs(band - band_ref) / base, axis=(1, 2),
                                                                  initial=0.0)
@@ -349,8 +358,8 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
     e, converged = found[name]
     check = np.zeros(0)
     if check_of is not None:
-        c_ref = np.einsum("bfc,f->bc", _as_batch(check_of(f_ref), f_ref.size), trapezoid_weights(f_ref))
-        c = np.einsum("bfc,f->bc", _as_batch(check_of(e[0]), e[0].size), trapezoid_weights(e[0]))
+        c_ref = _mean_squares(f_ref, _as_batch(check_of(f_ref), f_ref.size), None, quadrature)[0]
+        c = _mean_squares(e[0], _as_batch(check_of(e[0]), e[0].size), None, quadrature)[0]
         check = np.max(np.abs(np.sqrt(c / np.where(c_ref > 0, c_ref, np.inf)) - 1.0), axis=-1, initial=0.0)
     return AdaptiveGrid(e[0], float(e[1].max(initial=0.0)), float(e[2].max(initial=0.0)), converged, e[1], e[2],
                         int(f_ref.size), name, n_peaks if name == "peaks" else 0, check)

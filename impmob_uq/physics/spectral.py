@@ -10,6 +10,14 @@ Which integration rule for which quantity (the same quantity uses the same rule 
   trapezoid rule's own error inside an interval). :func:`trapezoid_weights` and
   :func:`band_weights` are the same rules written as weight vectors (``psd @ w``), for reductions
   that are one product per sample (the runner).
+* **The peak-corrected trapezoid rule** (``quadrature="peak"`` of :func:`mean_square`, :func:`rms`,
+  :func:`band_mean_square`; :func:`peak_corrections`), for a study's ``[frequency] quadrature =
+  "peak"``: the trapezoid rule plus, at each undersampled resonance peak, the exact integral of a
+  fitted single-mode model minus the trapezoid sum of that model (resonance subtraction). A
+  study with it uses it for the rms of the nominal and of every sample (the runner), the Sobol'
+  band mean squares and the sizing of an adaptive grid; level and envelope arithmetic (ratios of
+  spectra on the same grid, the P95/50 PSD and its rms, notching, margins), the load paths'
+  shares and the plots keep the trapezoid rule. The default is the trapezoid rule.
 * **Breakpoint specs** (straight lines on log-log axes, NASA-HDBK-7005 Sec. 5) are integrated
   **exactly** as power laws; that integral lives with the specs,
   :meth:`impmob_uq.levels.spec.BreakpointSpec.mean_square` and
@@ -35,9 +43,11 @@ from impmob_uq.errors import InputError, ShapeError
 __all__ = [
     "trapezoid_weights",
     "band_weights",
+    "QUADRATURES",
     "mean_square",
     "rms",
     "band_mean_square",
+    "peak_corrections",
     "OctaveBands",
     "octave_bands",
     "OCTAVE_RATIO_BASE10",
@@ -145,8 +155,14 @@ def _check_axis(f, p, axis, name="psd"):
         raise ShapeError(f"{name}: shape {p.shape}; expected len(f_hz) = {f.size} along axis {axis}")
 
 
-def mean_square(f_hz, psd, axis=-1):
-    """Mean square of spectral densities by the trapezoid rule on their grid [unit^2].
+def _quadrature(quadrature):
+    if quadrature not in QUADRATURES:
+        raise InputError(f"quadrature: {quadrature!r}; expected one of {list(QUADRATURES)}")
+    return quadrature
+
+
+def mean_square(f_hz, psd, axis=-1, quadrature="trapezoid"):
+    """Mean square of spectral densities on their grid [unit^2].
 
     Parameters
     ----------
@@ -156,6 +172,8 @@ def mean_square(f_hz, psd, axis=-1):
         Spectral densities with the frequency on ``axis`` [unit^2/Hz].
     axis : int
         Frequency axis of ``psd``.
+    quadrature : {"trapezoid", "peak"}
+        The trapezoid rule, or the peak-corrected trapezoid rule (:func:`peak_corrections`).
 
     Returns
     -------
@@ -165,19 +183,22 @@ def mean_square(f_hz, psd, axis=-1):
     f = _grid(f_hz)
     p = np.asarray(psd, dtype=float)
     _check_axis(f, p, axis)
-    return np.trapezoid(p, f, axis=axis)
+    out = np.trapezoid(p, f, axis=axis)
+    if _quadrature(quadrature) == "peak":
+        out = out + peak_corrections(f, p, axis=axis)[0]
+    return out
 
 
-def rms(f_hz, psd, axis=-1):
-    """Root mean square of spectral densities by the trapezoid rule on their grid [unit].
+def rms(f_hz, psd, axis=-1, quadrature="trapezoid"):
+    """Root mean square of spectral densities on their grid [unit].
 
-    ``sqrt(mean_square(f_hz, psd, axis))``; same parameters as :func:`mean_square`.
+    ``sqrt(mean_square(f_hz, psd, axis, quadrature))``; same parameters as :func:`mean_square`.
     """
-    return np.sqrt(mean_square(f_hz, psd, axis=axis))
+    return np.sqrt(mean_square(f_hz, psd, axis=axis, quadrature=quadrature))
 
 
-def band_mean_square(f_hz, psd, edges_hz, axis=-1):
-    """Band mean squares of spectral densities by the trapezoid rule on their grid [unit^2].
+def band_mean_square(f_hz, psd, edges_hz, axis=-1, quadrature="trapezoid"):
+    """Band mean squares of spectral densities on their grid [unit^2].
 
     Parameters
     ----------
@@ -189,6 +210,8 @@ def band_mean_square(f_hz, psd, edges_hz, axis=-1):
         Band edges [Hz], clipped to the grid (see :func:`band_weights`).
     axis : int
         Frequency axis of ``psd``.
+    quadrature : {"trapezoid", "peak"}
+        The trapezoid rule, or the peak-corrected trapezoid rule (:func:`peak_corrections`).
 
     Returns
     -------
@@ -218,7 +241,241 @@ def band_mean_square(f_hz, psd, edges_hz, axis=-1):
         part = p[(slice(None),) * axis + (slice(i0, i1),)]
         value = np.sum(part * w[b, i0:i1].reshape(shape), axis=axis)
         out[(slice(None),) * axis + (b,)] = value
+    if _quadrature(quadrature) == "peak":
+        out = out + peak_corrections(f, p, edges_hz, axis=axis)[1]
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# the peak-corrected trapezoid rule (resonance subtraction)
+# --------------------------------------------------------------------------------------------
+#: integration rules of computed spectra: ``mean_square(..., quadrature=...)``
+QUADRATURES = ("trapezoid", "peak")
+
+
+#: a fit is kept when it reproduces the PSD at the points it was fitted or checked on within this (relative)
+PEAK_FIT_TOLERANCE = 0.05
+#: a peak whose half-width is above this many local grid steps is resolved: no correction (the trapezoid
+#: rule's error on it is below 2 exp(-2 pi * 2) ~ 7e-6 of its mean square)
+PEAK_RESOLVED_STEPS = 2.0
+#: a peak's correction is summed over the grid intervals within this many half-widths of it ...
+PEAK_WINDOW_HALF_WIDTHS = 50.0
+#: ... and at most this many intervals on each side
+PEAK_WINDOW_INTERVALS = 64
+
+
+def _fit_peaks(f, q):
+    """Single-mode models of the local maxima of the rows of ``q`` (M, n) on the grid ``f`` (n,).
+
+    Returns ``(row, centre, c, z)`` over the accepted peaks (1-D arrays): the model of a peak is
+    ``L(f) = 2 Re(c / (f**2 - z))`` (a pole pair at ``f**2 = z, conj(z)``, ``Im z > 0``).
+    """
+    m, n = q.shape
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros(0, complex), np.zeros(0, complex))
+    if n < 3:
+        return empty
+    up = q[:, 1:] > q[:, :-1]
+    is_max = np.zeros((m, n), bool)
+    is_max[:, 1:-1] = up[:, :-1] & ~up[:, 1:]
+    is_max[:, 0] = ~up[:, 0]
+    is_max[:, -1] = up[:, -1]
+    row, centre = np.nonzero(is_max & (q > 0))
+    if row.size == 0:
+        return empty
+    x = f * f
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        # (a) three points (the maximum and its neighbours; the first or last three at the grid's
+        # ends): 1/psd quadratic in x, i.e. L = a / ((x - x0)**2 + g**2) = 2 Re(c / (x - z)) with
+        # z = x0 + i g, c = a / (2 i g); checked at the points two away where they exist
+        t = np.clip(centre, 1, n - 2)
+        idx3 = t[:, None] + np.arange(-1, 2)[None, :]
+        xs, ys = x[idx3], q[row[:, None], idx3]
+        y = 1.0 / ys
+        s0 = (y[:, 1] - y[:, 0]) / (xs[:, 1] - xs[:, 0])
+        s1 = (y[:, 2] - y[:, 1]) / (xs[:, 2] - xs[:, 1])
+        curv = (s1 - s0) / (xs[:, 2] - xs[:, 0])
+        slope = s0 + curv * (xs[:, 1] - xs[:, 0])
+        x0 = xs[:, 1] - slope / (2.0 * curv)
+        floor = y[:, 1] - slope * slope / (4.0 * curv)
+        g = np.sqrt(np.abs(floor / curv))
+        ok3 = (curv > 0) & (floor > 0) & (x0 > 0) & np.isfinite(curv) & np.isfinite(floor) & np.isfinite(x0)
+        z3 = x0 + 1j * g
+        c3 = (1.0 / curv) / (2j * g)
+        for dk in (-2, 2):
+            j = t + dk
+            have = (j >= 0) & (j < n)
+            jj = np.clip(j, 0, n - 1)
+            model = 2.0 * np.real(c3 / (x[jj] - z3))
+            ok3 &= ~have | (np.abs(model / q[row, jj] - 1.0) < PEAK_FIT_TOLERANCE)
+        # (b) five points (the maximum and two each side), least squares: one pole pair over a
+        # background, psd = (n0 + n1 s) / (s**2 + d1 s + d0) in s = (x - x_i) / x_i, kept when it
+        # reproduces the five points; else (a)
+        inner = (centre >= 2) & (centre <= n - 3)
+        i5 = np.clip(centre, 2, n - 3)
+        idx5 = i5[:, None] + np.arange(-2, 3)[None, :]
+        xc = x[i5][:, None]
+        sv = (x[idx5] - xc) / xc
+        y5 = q[row[:, None], idx5]
+        design = np.stack([np.ones_like(sv), sv, -y5 * sv, -y5], axis=-1)  # unknowns n0, n1, d1, d0
+        rhs = y5 * sv * sv
+        dt = np.swapaxes(design, -1, -2)
+        normal = dt @ design
+        good = inner & np.all(np.isfinite(normal), axis=(1, 2)) & (np.abs(np.linalg.det(normal)) > 0)
+        normal[~good] = np.eye(4)
+        sol = np.linalg.solve(normal, (dt @ rhs[..., None]))[..., 0]
+        n0, n1, d1, d0 = sol.T
+        disc = d0 - 0.25 * d1 * d1
+        zs = -0.5 * d1 + 1j * np.sqrt(np.abs(disc))
+        model5 = (n0[:, None] + n1[:, None] * sv) / (sv * sv + d1[:, None] * sv + d0[:, None])
+        z5 = xc[:, 0] * (1.0 + zs)
+        ok5 = good & (disc > 0) & (z5.real > 0) & np.all(np.abs(model5 / y5 - 1.0) < PEAK_FIT_TOLERANCE, axis=1)
+        c5 = xc[:, 0] * (n0 + n1 * zs) / (zs - np.conj(zs))
+    # a sampled maximum at point i means a peak between its neighbours (at a grid end: within
+    # two steps beyond it)
+    lo_f = np.where(centre == 0, f[0] - 2.0 * (f[1] - f[0]), f[np.clip(centre - 1, 0, n - 1)])
+    hi_f = np.where(centre == n - 1, f[-1] + 2.0 * (f[-1] - f[-2]), f[np.clip(centre + 1, 0, n - 1)])
+    with np.errstate(invalid="ignore"):
+        ok5 &= (np.sqrt(np.abs(z5.real)) > lo_f) & (np.sqrt(np.abs(z5.real)) < hi_f)
+        ok3 &= (np.sqrt(np.abs(z3.real)) > lo_f) & (np.sqrt(np.abs(z3.real)) < hi_f)
+    step = 0.5 * (f[np.clip(centre + 1, 0, n - 1)] - f[np.clip(centre - 1, 0, n - 1)])
+
+    def unresolved(z):  # resolved peaks: no correction
+        with np.errstate(invalid="ignore"):
+            return np.isfinite(z) & (z.imag / (2.0 * np.sqrt(np.abs(z.real))) < PEAK_RESOLVED_STEPS * step)
+
+    ok3 &= np.isfinite(c3) & unresolved(z3)
+    ok5 &= np.isfinite(c5) & unresolved(z5)
+    c = np.where(ok5, c5, c3)  # the five-point fit where it holds, else the three-point one
+    z = np.where(ok5, z5, z3)
+    keep = ok3 | ok5
+    return row[keep], centre[keep], c[keep], z[keep]
+
+
+def _pole_integral(f_lo, f_hi, c, z):
+    """Exact integral over ``f_lo..f_hi`` of ``2 Re(c / (f**2 - z))`` (``Im z > 0``): with
+    ``w = sqrt(z)`` the antiderivative of ``1 / (f**2 - z)`` is ``ln((f - w) / (f + w)) / (2 w)``,
+    written as ratios over the interval (no branch cut is crossed for real f)."""
+    w = np.sqrt(z)
+    d = f_hi - f_lo
+    return 2.0 * np.real(c * (np.log1p(d / (f_lo - w)) - np.log1p(d / (f_lo + w))) / (2.0 * w))
+
+
+def _pole_value(f, c, z):
+    return 2.0 * np.real(c / (f * f - z))
+
+
+def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
+    """What the peak-corrected trapezoid rule adds to the trapezoid mean square and band mean squares.
+
+    Resonance subtraction (singularity subtraction of the resolved-but-undersampled peaks): on a
+    coarse grid the trapezoid rule errs on a resonance by about ``2 exp(-2 pi g / h)`` of its mean
+    square (g its half-width, h the step), while a single mode's ``|H|**2 = 1 / ((fn**2 - f**2)**2
+    + (2 zeta fn f)**2)`` has a reciprocal exactly quadratic in ``f**2``. At each local maximum of
+    the sampled PSD a model ``L(f) = 2 Re(c / (f**2 - z))`` (one pole pair in ``f**2``) is fitted:
+
+    * over the maximum and two points each side, by least squares, a pole pair over a linear
+      background, ``psd = (n0 + n1 s) / (s**2 + d1 s + d0)`` in ``s = f**2 / f_i**2 - 1``
+      (one mode and the others' slowly varying contribution: the asymmetry of coupled peaks);
+    * else (at the grid's ends, or when (a) does not fit) through the three points around it,
+      ``1 / psd`` quadratic in ``f**2``, checked at the points two away;
+
+    a fit is kept when it reproduces those points within :data:`PEAK_FIT_TOLERANCE` and its pole
+    is complex with ``Re z > 0``; a peak whose half-width exceeds :data:`PEAK_RESOLVED_STEPS`
+    local steps is resolved and gets none. A kept peak adds the exact integral of ``L`` (closed
+    form) minus the trapezoid sum of ``L`` on the same grid points, over the grid intervals within
+    :data:`PEAK_WINDOW_HALF_WIDTHS` half-widths of it (at most :data:`PEAK_WINDOW_INTERVALS` each
+    side): the trapezoid rule's own error on the model, so that the rule is exact for a single
+    mode's ``|H|**2`` on any grid and the remainder ``psd - sum of L`` is left to the trapezoid
+    rule. A band edge inside an interval takes the interval's exact part inside the band minus its
+    trapezoid sum times the fraction the trapezoid rule gives the band (:func:`band_weights`).
+
+    Every number of a row (one sample and channel) depends on that row only.
+
+    Parameters
+    ----------
+    f_hz : array_like, shape (n_f,)
+        Strictly increasing frequencies [Hz].
+    psd : array_like
+        Spectral densities with the frequency on ``axis`` [unit^2/Hz].
+    edges_hz : array_like, shape (n_bands, 2), or OctaveBands, or None
+        Band edges [Hz], clipped to the grid.
+    axis : int
+        Frequency axis of ``psd``.
+
+    Returns
+    -------
+    total : ndarray
+        ``psd`` with ``axis`` integrated out: the correction to :func:`mean_square` [unit^2].
+    bands : ndarray or None
+        ``psd`` with ``axis`` replaced by the band axis: the corrections to
+        :func:`band_mean_square` [unit^2] (None without ``edges_hz``).
+    """
+    f = _grid(f_hz)
+    p = np.asarray(psd, dtype=float)
+    _check_axis(f, p, axis)
+    axis = axis % p.ndim
+    q = np.moveaxis(p, axis, -1)
+    lead = q.shape[:-1]
+    q = q.reshape(-1, f.size)
+    e = None if edges_hz is None else np.clip(_edges(edges_hz), f[0], f[-1])
+    total = np.zeros(q.shape[0])
+    bands = None if e is None else np.zeros((q.shape[0], e.shape[0]))
+    for r0 in range(0, q.shape[0], _PEAK_ROW_BLOCK):  # bounded memory; rows are independent
+        t, b = _peak_block(f, q[r0:r0 + _PEAK_ROW_BLOCK], e)
+        total[r0:r0 + t.size] = t
+        if b is not None:
+            bands[r0:r0 + t.size] = b
+    total = total.reshape(lead)
+    if bands is None:
+        return total, None
+    return total, np.moveaxis(bands.reshape(lead + (e.shape[0],)), -1, axis)
+
+
+#: rows (samples x channels) of psd per block of :func:`peak_corrections`
+_PEAK_ROW_BLOCK = 1024
+
+
+def _peak_block(f, q, e):
+    """Corrections (M,) and band corrections (M, n_bands) or None of the rows ``q`` (M, n)."""
+    m, n = q.shape
+    row, centre, c, z = _fit_peaks(f, q)
+    # the intervals of each peak: centre - J .. centre + J - 1, within the half-widths of its pole
+    j = centre[:, None] + np.arange(-PEAK_WINDOW_INTERVALS, PEAK_WINDOW_INTERVALS)[None, :]  # (K, 2J)
+    jc = np.clip(j, 0, n - 2)
+    lo, hi = f[jc], f[jc + 1]
+    f0 = np.sqrt(z.real)[:, None]
+    reach = PEAK_WINDOW_HALF_WIDTHS * (z.imag / (2.0 * np.sqrt(z.real)))[:, None]
+    inside = (j >= 0) & (j <= n - 2) & (lo >= f0 - reach) & (hi <= f0 + reach)  # a run of intervals
+    cc, zz = c[:, None], z[:, None]
+    with np.errstate(invalid="ignore", over="ignore"):
+        trap = 0.5 * (hi - lo) * (_pole_value(lo, cc, zz) + _pole_value(hi, cc, zz))
+        part = np.where(inside, _pole_integral(lo, hi, cc, zz) - trap, 0.0)
+    corr = np.zeros(m * (n - 1))
+    np.add.at(corr, (row[:, None] * (n - 1) + jc).ravel(), part.ravel())  # in order: row by row
+    corr = corr.reshape(m, n - 1)
+    total = np.sum(corr, axis=-1)
+    if e is None:
+        return total, None
+    cum = np.concatenate([np.zeros((m, 1)), np.cumsum(corr, axis=-1)], axis=-1)
+    first = np.where(inside.any(axis=1), j[:, 0] + np.argmax(inside, axis=1), n)
+    last = first + inside.sum(axis=1) - 1
+
+    def at(edge):  # the correction from f[0] to edge, (M,)
+        k = int(np.clip(np.searchsorted(f, edge, side="right") - 1, 0, n - 2))
+        tau = (edge - f[k]) / (f[k + 1] - f[k])
+        if tau <= 0:
+            return cum[:, k].copy()
+        if tau >= 1:
+            return cum[:, k + 1].copy()
+        out = cum[:, k].copy()
+        hit = np.flatnonzero((first <= k) & (k <= last))  # peaks whose window holds interval k
+        if hit.size:
+            ck, zk = c[hit], z[hit]
+            t_k = 0.5 * (f[k + 1] - f[k]) * (_pole_value(f[k], ck, zk) + _pole_value(f[k + 1], ck, zk))
+            np.add.at(out, row[hit], _pole_integral(f[k], edge, ck, zk) - tau * t_k)
+        return out
+
+    return total, np.stack([at(hi_e) - at(lo_e) for lo_e, hi_e in e], axis=-1)
 
 
 # --------------------------------------------------------------------------------------------

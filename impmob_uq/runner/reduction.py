@@ -7,7 +7,9 @@
   ``outputs = function(values)`` through the same runner (test functions with known indices).
 * :func:`reduce_psd` turns a chunk's PSDs into those outputs with precomputed trapezoid weights
   and numpy's sequential sums along frequency, so that a sample's numbers never depend on the
-  other samples of its chunk (hence identical results for every chunking, backend and n_jobs).
+  other samples of its chunk (hence identical results for every chunking, backend and n_jobs);
+  with ``quadrature = "peak"`` it adds the peak corrections of
+  :func:`impmob_uq.physics.spectral.peak_corrections` (per sample and channel as well).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from functools import cached_property
 import numpy as np
 
 from ..model import CoupledSystem
-from ..physics.spectral import band_weights, trapezoid_weights
+from ..physics.spectral import QUADRATURES, band_weights, peak_corrections, trapezoid_weights
 from ..solver import Channels, build_channels
 from ..uq.apply import Binding
 from .store import fingerprint as _fingerprint
@@ -40,6 +42,10 @@ class Reduction:
     include_modal, include_free : bool
         Compute the modal-mass and bare-carrier channels.
     psd_quantities, band_quantities : tuples of quantity names (accel, force, modal, free_accel)
+    quadrature : {"trapezoid", "peak"}
+        Rule of the rms and band mean squares (:func:`impmob_uq.physics.spectral.mean_square`).
+        Not compared (``==``) and hashed into :meth:`RunContext.fingerprint` only when not the
+        trapezoid rule, so that the fingerprints of trapezoid runs are those from before it existed.
     """
 
     keep_psd: bool = False
@@ -48,6 +54,13 @@ class Reduction:
     include_free: bool = True
     psd_quantities: tuple[str, ...] = ("accel", "force", "modal", "free_accel")
     band_quantities: tuple[str, ...] = ("accel", "force")
+    quadrature: str = field(default="trapezoid", compare=False)
+
+    def __post_init__(self):
+        if self.quadrature not in QUADRATURES:
+            from ..errors import InputError
+
+            raise InputError(f"Reduction.quadrature: {self.quadrature!r}; expected one of {list(QUADRATURES)}")
 
 
 @dataclass(frozen=True)
@@ -79,7 +92,8 @@ class RunContext:
     def fingerprint(self) -> str:
         """Stable hash of the model, parameter bindings, grid and reduction (not of pickles,
         whose bytes can change with the libraries loaded)."""
-        return _fingerprint(self.system, self.bindings, self.reduction, np.asarray(self.f_hz, float))
+        extra = () if self.reduction.quadrature == "trapezoid" else (f"quadrature:{self.reduction.quadrature}",)
+        return _fingerprint(self.system, self.bindings, self.reduction, np.asarray(self.f_hz, float), *extra)
 
 
 @dataclass(frozen=True)
@@ -144,17 +158,24 @@ def reduce_psd(ctx, psd: np.ndarray):
 
     rms ``(n, n_channels)`` float64 [unit]; band mean squares ``(n, n_bands, n_band_channels)``
     float32 [unit^2] or None; the kept PSDs ``(n, n_freq, n_psd_channels)`` float32 or None.
+    The trapezoid rule by default; ``ctx.reduction.quadrature = "peak"`` adds the peak
+    corrections to the same weighted sums.
     """
     red = ctx.reduction
     n = psd.shape[0]
     w_rms, w_band = spectral_weights(np.asarray(ctx.f_hz, float), red.band_edges_hz)
     # reductions along the frequency axis with numpy's sequential (not BLAS) summation, so that a
     # sample's numbers never depend on the other samples of its chunk
-    rms = np.sqrt(np.sum(psd * w_rms[:, None], axis=-2))
+    peak = getattr(red, "quadrature", "trapezoid") == "peak"
+    ms = np.sum(psd * w_rms[:, None], axis=-2)
+    if peak:
+        ms = ms + peak_corrections(ctx.f_hz, psd, axis=-2)[0]
+    rms = np.sqrt(ms)
     band = None
     if red.band_edges_hz is not None:
         sel = ctx.channel_subset(red.band_quantities)
         ps = psd[..., sel]
+        extra = peak_corrections(ctx.f_hz, ps, red.band_edges_hz, axis=-2)[1] if peak else None
         band = np.empty((n, w_band.shape[1], len(sel)), dtype=np.float32)
         for b in range(w_band.shape[1]):
             nz = np.flatnonzero(w_band[:, b])
@@ -162,6 +183,7 @@ def reduce_psd(ctx, psd: np.ndarray):
                 band[:, b] = 0.0
                 continue
             i0, i1 = nz[0], nz[-1] + 1
-            band[:, b] = np.sum(ps[:, i0:i1] * w_band[i0:i1, b][:, None], axis=-2)
+            value = np.sum(ps[:, i0:i1] * w_band[i0:i1, b][:, None], axis=-2)
+            band[:, b] = value if extra is None else value + extra[:, b]
     kept = psd[..., ctx.channel_subset(red.psd_quantities)].astype(np.float32) if red.keep_psd else None
     return rms, band, kept

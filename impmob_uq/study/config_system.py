@@ -16,6 +16,7 @@ import pandas as pd
 
 from ..errors import InputError
 from ..model import DAMPING_MODELS, Carrier, CoupledSystem, EquipmentUnit, Excitation, Source
+from ..physics.spectral import QUADRATURES
 from .config_provenance import Provenance, file_row, modes_summary, source_rows
 from .config_reader import MISSING, Problems, Table, suggest, unit_damping_ratios
 from .config_fe_carrier import FE_CARRIER_KEYS, FE_CARRIER_KINDS, Conm2Anchor, check_anchor_mass, read_fe_carrier, \
@@ -30,7 +31,7 @@ CARRIER_KINDS = ("file", "plate", "table") + FE_CARRIER_KINDS
 UNIT_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 _FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance", "band_tolerance", "pilot_samples", "check_samples",
-              "placement")
+              "placement", "quadrature")
 _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "length_x_m", "length_y_m",
                  "first_frequency_hz", "bending_stiffness_nm", "damping", "q", "damping_model",
                  "max_frequency_hz", "use_residual", "damped_residual", "stiffness_damping_beta_s", "n_terms",
@@ -95,6 +96,10 @@ class FrequencySettings:
     placement : str or None
         Adaptive grid: ``"auto"`` (default: the smaller of the two), ``"peaks"`` or ``"log"``
         (:mod:`impmob_uq.physics.grid`).
+    quadrature : str
+        Rule of the rms and band mean squares of computed spectra on the grid: ``"trapezoid"``
+        (default) or ``"peak"``, the peak-corrected trapezoid rule
+        (:func:`impmob_uq.physics.spectral.peak_corrections`); an adaptive grid is sized with it.
     result : AdaptiveGrid or None
         The adaptive grid once resolved (:meth:`resolved`).
     """
@@ -108,6 +113,7 @@ class FrequencySettings:
     pilot_samples: int | None = None
     placement: str | None = None
     check_samples: int | None = None
+    quadrature: str = "trapezoid"
     result: object = field(default=None, compare=False, repr=False)
 
     def pilot(self, system, space=None, targets=None):
@@ -135,7 +141,7 @@ class FrequencySettings:
                                     samples=self.pilot(system, space, targets),
                                     check_samples=self.check(system, space, targets), max_points=self.points,
                                     reference_points=max(12000, 4 * self.points), band_tolerance=self.band_tolerance,
-                                    placement=self.placement or "auto")
+                                    placement=self.placement or "auto", quadrature=self.quadrature)
         if not g.converged:
             warnings.warn(f"frequency: the adaptive grid of {g.f_hz.size} points (frequency.points) misses the "
                           f"tolerance (rms {g.rms_error:.1e}, bands {g.band_error:.1e}); raise frequency.points",
@@ -248,6 +254,7 @@ def read_frequency(root: Table) -> FrequencySettings | None:
     pilot = t.integer("pilot_samples", None, ge=0, le=1000)
     check = t.integer("check_samples", None, ge=0, le=1000)
     placement = t.string("placement", None, choices=PLACEMENTS)
+    quadrature = t.string("quadrature", "trapezoid", choices=QUADRATURES)
     for key, value in (("tolerance", tol), ("band_tolerance", band_tol), ("pilot_samples", pilot),
                        ("check_samples", check), ("placement", placement)):
         if value is not None and spacing != "adaptive":
@@ -257,7 +264,7 @@ def read_frequency(root: Table) -> FrequencySettings | None:
         return None
     if None in (fmin, fmax, n, spacing):
         return None
-    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement, check)
+    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement, check, quadrature)
 
 
 # --------------------------------------------------------------------------- units

@@ -154,7 +154,7 @@ def _reduction(study, key):
     practice) for Monte Carlo only, band mean squares for Sobol."""
     return Reduction(keep_psd=(key == "monte_carlo"), band_edges_hz=_bands(study)[0] if key == "sobol" else None,
                      include_free=(key == "monte_carlo"), psd_quantities=PSD_QUANTITIES,
-                     band_quantities=BAND_QUANTITIES)
+                     band_quantities=BAND_QUANTITIES, quadrature=study.frequency.quadrature)
 
 
 def _preflight(study, settings, execution, chunk_dir) -> None:
@@ -350,6 +350,13 @@ def _adapt_sobol(study, settings, replicas, ctx, execution, fail_fast, say):
     return replicas, pd.DataFrame(rows)
 
 
+def _quadrature_fact(study) -> dict:
+    """``{"quadrature": ...}`` for a rule other than the trapezoid (the default; not written, so
+    that the manifests of trapezoid studies are those from before the key existed)."""
+    q = study.frequency.quadrature
+    return {} if q == "trapezoid" else {"quadrature": q}
+
+
 def _manifest(study, designs, runs, notes, replicas=()) -> dict:
     """Science facts only: the same inputs and seed give the same manifest on any machine."""
     out = {
@@ -361,7 +368,8 @@ def _manifest(study, designs, runs, notes, replicas=()) -> dict:
         "study_sha256": study.sha256,
         "seed": study.seed,
         "frequency_grid": {"min_hz": float(study.f_hz[0]), "max_hz": float(study.f_hz[-1]),
-                           "points": int(study.f_hz.size), "spacing": study.frequency.spacing},
+                           "points": int(study.f_hz.size), "spacing": study.frequency.spacing,
+                           **_quadrature_fact(study)},
         "designs": {
             k: {"method": d.method, "n": int(d.n_base if d.n_base else d.n_samples), "rows": int(d.n_samples),
                 "seed": int(d.seed), "fingerprint": d.fingerprint(), "failures": len(runs[k].failures)}

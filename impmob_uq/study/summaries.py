@@ -57,13 +57,24 @@ def design_tables(study, designs, runs) -> tuple[dict, dict]:
     return tables, frames
 
 
+def nominal_rms(study, nominal) -> np.ndarray:
+    """The nominal response's rms per channel by the study's rule (``[frequency] quadrature``):
+    ``nominal.grms()`` (the trapezoid rule), or the peak-corrected trapezoid rule."""
+    q = getattr(getattr(study, "frequency", None), "quadrature", "trapezoid")
+    if q == "trapezoid":
+        return nominal.grms()
+    from ..physics.spectral import rms
+
+    return rms(nominal.f_hz, nominal.psd, axis=-2, quadrature=q)
+
+
 def nominal_tables(study, nominal) -> dict:
     """``channels``, ``parameters``, ``nominal_psd`` and ``nominal_rms``."""
     channels = nominal.channels.table
     nom = pd.DataFrame(nominal.psd, columns=channels["channel"])
     nom.insert(0, "f_hz", study.f_hz)
     nrms = channels[["channel", "unit", "quantity", "rms_unit"]].copy()
-    nrms.insert(3, "rms", nominal.grms())
+    nrms.insert(3, "rms", nominal_rms(study, nominal))
     tables = {"channels": channels, "parameters": _parameters_table(study), "nominal_psd": nom, "nominal_rms": nrms}
     if nominal.path_psd is not None:
         tables["path_contributions"] = path_contributions_table(nominal)
@@ -152,7 +163,7 @@ def monte_carlo_tables(study, r, nominal) -> tuple[dict, dict]:
     # rms statistics per channel
     rms = r.rms[ok]
     t = r.channels.table[["channel", "unit", "quantity", "rms_unit"]].copy()
-    t["nominal"] = nominal.grms()
+    t["nominal"] = nominal_rms(study, nominal)
     t["mean"] = rms.mean(axis=0)
     t["std"] = rms.std(axis=0, ddof=1) if n > 1 else np.nan
     t["cov"] = t["std"] / t["mean"]
@@ -345,7 +356,7 @@ def morris_table(study, design, r) -> pd.DataFrame | None:
 def summary_table(study, tables, nominal) -> pd.DataFrame:
     """The closing table, one row per unit: nominal, mean and P95 grms, levels, top parameter."""
     channels = nominal.channels
-    rms = nominal.grms()
+    rms = nominal_rms(study, nominal)
     rows = []
     stats = tables.get("rms_statistics")
     sob = tables.get("sobol_rms")
