@@ -467,6 +467,72 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
 
 
 @numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
+def _pivot(src, tri, c, p, c0, rowmax, pv, wk, weak_ratio):  # pragma: no cover - compiled
+    """1 / B[c, c] of a block into ``pv`` ([Re | Im]); a weak pivot (see ``_kernel_sym``) counts
+    in ``wk`` and is replaced by 1 (its frequency is redone)."""
+    nb = FREQ_BLOCK
+    for q in range(nb):
+        rowmax[q] = 0.0
+    for l in range(c + 1, p):
+        a_ = src[tri[c, l], c0:c0 + 2 * nb]
+        for q in range(nb):
+            v = abs(a_[q]) + abs(a_[nb + q])
+            rowmax[q] = max(rowmax[q], v)
+    a_ = src[tri[c, c], c0:c0 + 2 * nb]
+    for q in range(nb):
+        a = a_[q]
+        bb = a_[nb + q]
+        v = abs(a) + abs(bb)
+        ok = (v > weak_ratio * rowmax[q]) & (v != 0.0)
+        wk[q] += 0.0 if ok else 1.0
+        a = a if ok else 1.0
+        bb = bb if ok else 0.0
+        inv = 1.0 / (a * a + bb * bb)
+        pv[q] = a * inv
+        pv[nb + q] = -bb * inv
+
+
+@numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
+def _factor(a_, pv, fc, off):  # pragma: no cover - compiled
+    """fc[off:off + 2 NB] = a_ * pv (complex, [Re | Im])."""
+    nb = FREQ_BLOCK
+    for q in range(nb):
+        fc[off + q] = a_[q] * pv[q] - a_[nb + q] * pv[nb + q]
+        fc[off + nb + q] = a_[q] * pv[nb + q] + a_[nb + q] * pv[q]
+
+
+@numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
+def _update1(d, u, fc):  # pragma: no cover - compiled
+    """d -= fc[:2 NB] * u (complex, [Re | Im])."""
+    nb = FREQ_BLOCK
+    for q in range(nb):
+        d[q] -= fc[q] * u[q] - fc[nb + q] * u[nb + q]
+        d[nb + q] -= fc[q] * u[nb + q] + fc[nb + q] * u[q]
+
+
+@numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
+def _sub2(d, a1, u1, a2, u2):  # pragma: no cover - compiled
+    """d = (d - a1 * u1) - a2 * u2 (complex, [Re | Im])."""
+    nb = FREQ_BLOCK
+    for q in range(nb):
+        dr = d[q] - (a1[q] * u1[q] - a1[nb + q] * u1[nb + q])
+        di = d[nb + q] - (a1[q] * u1[nb + q] + a1[nb + q] * u1[q])
+        d[q] = dr - (a2[q] * u2[q] - a2[nb + q] * u2[nb + q])
+        d[nb + q] = di - (a2[q] * u2[nb + q] + a2[nb + q] * u2[q])
+
+
+@numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
+def _update2(d, u, u2, fc):  # pragma: no cover - compiled
+    """d = (d - fc[:2 NB] * u) - fc[2 NB:] * u2 (complex, [Re | Im]), rounded as two updates."""
+    nb = FREQ_BLOCK
+    for q in range(nb):
+        dr = d[q] - (fc[q] * u[q] - fc[nb + q] * u[nb + q])
+        di = d[nb + q] - (fc[q] * u[nb + q] + fc[nb + q] * u[q])
+        d[q] = dr - (fc[2 * nb + q] * u2[q] - fc[3 * nb + q] * u2[nb + q])
+        d[nb + q] = di - (fc[2 * nb + q] * u2[nb + q] + fc[3 * nb + q] * u2[q])
+
+
+@numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
 def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # pragma: no cover - compiled
     """Frequency-vectorized variant for the symmetric case (every DOF carries one 1-DOF unit).
 
@@ -550,13 +616,15 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                 h[nb + q] = 0.0
     # the last block padded to nb frequencies (0 past m_last): every block loop runs over nb
     tail = np.zeros((pq.shape[1], 2 * nb))
+    mod = np.empty((pq.shape[1], hh.shape[1]))  # the BLAS products, written in place each sample
+    last = np.empty((pq.shape[1], hl.shape[1]))
     mc = np.empty((p, 2 * nb))  # unit apparent masses M~_i
     minv = np.empty((p, nb))  # 1 / |M~_i|^2
     pc = np.empty((p, 2 * nb))  # 1 / pivot
     tt = np.empty((m_u if want_modal else 1, 2 * nb))  # unit modal transmissibilities T_n
     rowmax = np.empty(nb)
     wk = np.empty(nb)
-    fc = np.empty(2 * nb)
+    fc = np.empty(4 * nb)  # elimination factors of two pivots, [Re | Im] each
     acc = np.empty(nb)
     n_ch = psd_out.shape[2]
     ob = np.zeros((n_ch if psd_mode else 1, nb))  # a block of PSD columns; unrequested ones stay 0
@@ -598,8 +666,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
         if stop_after == 1:
             continue
         # (n_tri + p n_src, n_col): rows B = -A_c (upper triangle), then w^2 sum_n h_n Q_n
-        last = np.dot(pq[sp], hl)
-        mod = np.dot(pq[sp], hh) if n_blk > 1 else last
+        np.dot(pq[sp], hl, last)
+        if n_blk > 1:
+            np.dot(pq[sp], hh, mod)
         for t in range(tail.shape[0]):
             for q in range(m_last):
                 tail[t, q] = last[t, q]
@@ -686,46 +755,33 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                     d[nb + q] += mt[nb + q] * inv
             if stop_after == 4:
                 continue
-            # unpivoted symmetric elimination, frequency innermost
+            # unpivoted symmetric elimination, frequency innermost, two pivots per pass over the
+            # rows below them: B[i, l] = (B[i, l] - f_c B[c, l]) - f_c2 B[c2, l] in one loop (the
+            # operations, and so the rounding, of two passes, with half the loads and stores of B[i, l])
             for q in range(nb):
                 wk[q] = 0.0
-            for c in range(p):
-                for q in range(nb):
-                    rowmax[q] = 0.0
-                for l in range(c + 1, p):
-                    a_ = src[tri[c, l], c0:c1]
-                    for q in range(nb):
-                        rowmax[q] = max(rowmax[q], abs(a_[q]) + abs(a_[nb + q]))
-                a_ = src[tri[c, c], c0:c1]
+            for c in range(0, p, 2):
+                _pivot(src, tri, c, p, c0, rowmax, pc[c], wk, weak_ratio)
+                if c + 1 == p:
+                    break
+                c2 = c + 1
                 pv = pc[c]
-                for q in range(nb):
-                    a = a_[q]
-                    bb = a_[nb + q]
-                    v = abs(a) + abs(bb)
-                    ok = (v > weak_ratio * rowmax[q]) & (v != 0.0)
-                    wk[q] += 0.0 if ok else 1.0
-                    a = a if ok else 1.0
-                    bb = bb if ok else 0.0
-                    inv = 1.0 / (a * a + bb * bb)
-                    pv[q] = a * inv
-                    pv[nb + q] = -bb * inv
-                for i in range(c + 1, p):
-                    a_ = src[tri[c, i], c0:c1]
-                    for q in range(nb):  # fct = B[c, i] / B[c, c] (= B[i, c] / B[c, c] by symmetry)
-                        fc[q] = a_[q] * pv[q] - a_[nb + q] * pv[nb + q]
-                        fc[nb + q] = a_[q] * pv[nb + q] + a_[nb + q] * pv[q]
-                    for l in range(i, p):  # B[i, l] -= fct B[c, l]
-                        u = src[tri[c, l], c0:c1]
-                        d = src[tri[i, l], c0:c1]
-                        for q in range(nb):
-                            d[q] -= fc[q] * u[q] - fc[nb + q] * u[nb + q]
-                            d[nb + q] -= fc[q] * u[nb + q] + fc[nb + q] * u[q]
+                _factor(src[tri[c, c2], c0:c1], pv, fc, 0)  # row c2 by pivot c first
+                for l in range(c2, p):
+                    _update1(src[tri[c2, l], c0:c1], src[tri[c, l], c0:c1], fc)
+                for j in range(n_src):
+                    _update1(src[n_tri + c2 * n_src + j, c0:c1], src[n_tri + c * n_src + j, c0:c1], fc)
+                _pivot(src, tri, c2, p, c0, rowmax, pc[c2], wk, weak_ratio)
+                pv2 = pc[c2]
+                for i in range(c + 2, p):
+                    # fct = B[c, i] / B[c, c] (= B[i, c] / B[c, c] by symmetry), and of pivot c2
+                    _factor(src[tri[c, i], c0:c1], pv, fc, 0)
+                    _factor(src[tri[c2, i], c0:c1], pv2, fc, 2 * nb)
+                    for l in range(i, p):
+                        _update2(src[tri[i, l], c0:c1], src[tri[c, l], c0:c1], src[tri[c2, l], c0:c1], fc)
                     for j in range(n_src):
-                        u = src[n_tri + c * n_src + j, c0:c1]
-                        d = src[n_tri + i * n_src + j, c0:c1]
-                        for q in range(nb):
-                            d[q] -= fc[q] * u[q] - fc[nb + q] * u[nb + q]
-                            d[nb + q] -= fc[q] * u[nb + q] + fc[nb + q] * u[q]
+                        _update2(src[n_tri + i * n_src + j, c0:c1], src[n_tri + c * n_src + j, c0:c1],
+                                 src[n_tri + c2 * n_src + j, c0:c1], fc)
             for q in range(m):
                 weak[s, f0 + q] = 1 if wk[q] > 0.0 else 0
             if stop_after == 5:
@@ -734,12 +790,12 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             for j in range(n_src):
                 for i in range(p - 1, -1, -1):
                     d = src[n_tri + i * n_src + j, c0:c1]
-                    for l in range(i + 1, p):
-                        a_ = src[tri[i, l], c0:c1]
-                        u = src[n_tri + l * n_src + j, c0:c1]
-                        for q in range(nb):
-                            d[q] -= a_[q] * u[q] - a_[nb + q] * u[nb + q]
-                            d[nb + q] -= a_[q] * u[nb + q] + a_[nb + q] * u[q]
+                    for l in range(i + 1, p, 2):  # d -= B[i, l] y_l, two l per pass (rounded as one by one)
+                        if l + 1 < p:
+                            _sub2(d, src[tri[i, l], c0:c1], src[n_tri + l * n_src + j, c0:c1],
+                                  src[tri[i, l + 1], c0:c1], src[n_tri + (l + 1) * n_src + j, c0:c1])
+                        else:
+                            _update1(d, src[n_tri + l * n_src + j, c0:c1], src[tri[i, l], c0:c1])
                     pv = pc[i]
                     for q in range(nb):
                         a = d[q]
