@@ -170,3 +170,15 @@ def test_study_keys_of_an_adaptive_grid():
     # the default stays the fixed grid, with no note
     assert np.array_equal(fixed.f_hz, np.geomspace(fr.min_hz, fr.max_hz, fr.points))
     assert not any(n.startswith("frequency:") for n in fixed.notes)
+
+
+def test_a_grid_one_point_longer_than_the_solve_slices():
+    # adaptive_frequency_grid solves a batch of k samples in slices of max(64, 4096 // k)
+    # frequencies; with 16 samples (slices of 256) a 257-point grid used to leave a 1-point slice,
+    # which solve refuses ("at least 2 frequencies"). The slices are now near-equal halves.
+    study = load_study(STUDIES / "quick.toml")
+    pilot = study.frequency.pilot(study.system, study.space, study.parameter_targets)
+    assert pilot.carrier.natural_frequency_hz.shape[0] == 16
+    g = adaptive_frequency_grid(study.system, 20.0, 2000.0, samples=pilot, band_fraction=None, reference_points=257,
+                                placement="log")
+    assert g.reference_points == 257 and g.n_rows == 17
