@@ -26,7 +26,13 @@ Studies of the other kinds have no ``[frequency]``: ``two_dof`` is the paper's F
 Omega 0.1-10); ``metop_panel_fe`` is the panel carrier of its committed results
 (results/metop_panel_fe/metop_panel_carrier.json) with the eight units, residual on, on the
 CalculiX grid of that folder. One core, BLAS on one thread.
-Run:  python benchmarks/bench_adaptive_grid.py [study ...] [--held N]
+
+``--quadrature peak`` sizes the adaptive grid with the peak-corrected trapezoid rule
+(:func:`impmob_uq.physics.spectral.peak_corrections`) and measures the adaptive grid's errors with
+it (``est``, ``true``, ``check``, ``held max``, ``band``), always against the trapezoid rule on
+the fine grid; the ``fixed`` columns stay the trapezoid rule's. ``--tolerance`` sizes the grid
+with another rms tolerance than the study's (1e-3), e.g. 5e-4 for a margin on held-out samples.
+Run:  python benchmarks/bench_adaptive_grid.py [study ...] [--held N] [--quadrature peak] [--tolerance T]
 """
 
 import os
