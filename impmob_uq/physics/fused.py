@@ -545,8 +545,8 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     (``error_model="numpy"``: no Python zero-division branch in the divisions).
 
     The receptances (Eq. 13) carry the factor omega^2 (``w^2 h_n``), laid out per frequency
-    block like the rows above (the full blocks in ``hh``, the last one in ``hl``; its BLAS
-    product is copied into ``tail``, padded with zeros to NB frequencies so that every block
+    block like the rows above (the last block compact, [Re | Im] of its m frequencies; its
+    part of the BLAS product is copied into ``tail``, padded with zeros to NB frequencies so that every block
     loop has the constant length NB, which LLVM vectorizes best), and ``car.modal`` (S|1, K, n or n + 1) may
     end with the column of the residual G_res (upper triangle; zeros on the Q rows), whose
     receptance row is ``w^2 r``. The one BLAS product then gives, per frequency,
@@ -602,22 +602,20 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
         for q in range(min(nb, n_f - f0)):
             wo[fb, q] = omega[f0 + q] * omega[f0 + q]
             wo[fb, nb + q] = omega[f0 + q]
-    # receptances of the full blocks, and of the last one (which ends after its m_last Im parts)
-    hh = np.empty((n_h, 2 * nb * (n_blk - 1)))
-    hl = np.empty((n_h, nb + m_last))
-    for q in range(m_last, nb):
-        for n in range(n_h):
-            hl[n, q] = 0.0
+    # receptances: the full blocks [Re (nb) | Im (nb)], then the last one compact [Re | Im (m_last)]
+    cl = 2 * nb * (n_blk - 1)
+    hh = np.empty((n_h, cl + 2 * m_last))
     if n_h > n_m and not damped:  # the residual's row: w^2 r with r = 1
         for fb in range(n_blk):
-            h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * nb] if fb < n_blk - 1 else hl[n_m]
-            for q in range(min(nb, n_f - fb * nb)):
+            m = min(nb, n_f - fb * nb)
+            off = nb if fb < n_blk - 1 else m
+            h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * off]
+            for q in range(m):
                 h[q] = wo[fb, q]
-                h[nb + q] = 0.0
+                h[off + q] = 0.0
+    mod = np.empty((pq.shape[1], hh.shape[1]))  # the BLAS product, written in place each sample
     # the last block padded to nb frequencies (0 past m_last): every block loop runs over nb
     tail = np.zeros((pq.shape[1], 2 * nb))
-    mod = np.empty((pq.shape[1], hh.shape[1]))  # the BLAS products, written in place each sample
-    last = np.empty((pq.shape[1], hl.shape[1]))
     mc = np.empty((p, 2 * nb))  # unit apparent masses M~_i
     minv = np.empty((p, nb))  # 1 / |M~_i|^2
     pc = np.empty((p, 2 * nb))  # 1 / pivot
@@ -643,36 +641,45 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             b0 = dc0[s, n]
             for fb in range(n_blk):
                 m = min(nb, n_f - fb * nb)
-                h = hh[n, 2 * nb * fb:2 * nb * fb + 2 * nb] if fb < n_blk - 1 else hl[n]
                 w = wo[fb]
-                for q in range(m):
-                    w2 = w[q]
-                    dr = a - w2
-                    di = b1 * w[nb + q] + b0
-                    inv = w2 / (dr * dr + di * di)
-                    h[q] = dr * inv
-                    h[nb + q] = -di * inv
+                if fb < n_blk - 1:
+                    h = hh[n, 2 * nb * fb:2 * nb * fb + 2 * nb]
+                    for q in range(nb):
+                        w2 = w[q]
+                        dr = a - w2
+                        di = b1 * w[nb + q] + b0
+                        inv = w2 / (dr * dr + di * di)
+                        h[q] = dr * inv
+                        h[nb + q] = -di * inv
+                else:
+                    h = hh[n, cl:cl + 2 * m]
+                    for q in range(m):
+                        w2 = w[q]
+                        dr = a - w2
+                        di = b1 * w[nb + q] + b0
+                        inv = w2 / (dr * dr + di * di)
+                        h[q] = dr * inv
+                        h[m + q] = -di * inv
         if n_h > n_m and damped:  # the damped residual's row w^2 r
             for fb in range(n_blk):
                 f0 = fb * nb
                 m = min(nb, n_f - f0)
-                h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * nb] if fb < n_blk - 1 else hl[n_m]
+                off = nb if fb < n_blk - 1 else m
+                h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * off]
                 w = wo[fb]
                 g_r = grf_re[sr, f0:f0 + m]
                 g_i = grf_im[sr, f0:f0 + m]
                 for q in range(m):
                     h[q] = w[q] * g_r[q]
-                    h[nb + q] = w[q] * g_i[q]
+                    h[off + q] = w[q] * g_i[q]
         if stop_after == 1:
             continue
         # (n_tri + p n_src, n_col): rows B = -A_c (upper triangle), then w^2 sum_n h_n Q_n
-        np.dot(pq[sp], hl, last)
-        if n_blk > 1:
-            np.dot(pq[sp], hh, mod)
+        np.dot(pq[sp], hh, mod)
         for t in range(tail.shape[0]):
             for q in range(m_last):
-                tail[t, q] = last[t, q]
-                tail[t, nb + q] = last[t, nb + q]
+                tail[t, q] = mod[t, cl + q]
+                tail[t, nb + q] = mod[t, cl + m_last + q]
             for q in range(m_last, nb):  # the padding (rewritten: the elimination leaves junk)
                 tail[t, q] = 0.0
                 tail[t, nb + q] = 0.0
