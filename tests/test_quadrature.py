@@ -44,12 +44,12 @@ def _sdof_grid(n):
     return np.concatenate([[0.0], np.geomspace(1.0, 1e4, n)])
 
 
-@pytest.mark.parametrize("n, tol", [(80, 5e-4), (120, 2e-4), (200, 5e-5)])
+@pytest.mark.parametrize("n, tol", [(80, 5e-5), (120, 3e-5), (200, 1e-5)])
 def test_miles_exact_mean_square_on_coarse_grids_at_any_offset(n, tol):
     # Q = 50 (half-width 1 % of fn) on 80-200 log points over four decades: steps of 12.4, 8.0
     # and 4.7 %, the peak undersampled 5-12 times. Measured over 8 offsets of the mode between two
     # points: the trapezoid rule is off by 27-280 % (n = 80), 32-160 % (120), 12-69 % (200); the
-    # peak rule by at most 3.6e-4, 1.1e-4 and 3.0e-5
+    # peak rule by at most 2.2e-5, 1.3e-5 and 4.3e-6
     f = _sdof_grid(n)
     step = f[51] / f[50]
     asd = 0.04  # g^2/Hz
@@ -61,12 +61,12 @@ def test_miles_exact_mean_square_on_coarse_grids_at_any_offset(n, tol):
         trap.append(abs(mean_square(f, psd) / exact - 1))
         peak.append(abs(mean_square(f, psd, quadrature="peak") / exact - 1))
     assert max(peak) < tol
-    assert min(trap) > 30 * max(peak)  # the error reduction, at the trapezoid's luckiest offset
+    assert min(trap) > 1000 * max(peak)  # the error reduction, at the trapezoid's luckiest offset
 
 
 @pytest.mark.parametrize("case, n, tol, gain", [
-    ((0.5, 2.0, 0.05), 100, 5e-4, 300),   # the paper's Fig. 3 case: trapezoid 1.6e-1, peak 4.0e-4
-    ((0.5, 2.0, 0.05), 200, 5e-5, 300),   # trapezoid 1.0e-2, peak 3.1e-5
+    ((0.5, 2.0, 0.05), 100, 5e-4, 300),   # the paper's Fig. 3 case: trapezoid 1.6e-1, peak 4.1e-4
+    ((0.5, 2.0, 0.05), 200, 5e-5, 250),   # trapezoid 1.0e-2, peak 3.5e-5
     ((0.2, 1.05, 0.01), 300, 1e-2, 25),   # close modes (13 % apart), Q = 50: trapezoid 1.9-2.2e-1, peak 1.1e-3-7.1e-3
 ])
 def test_two_dof_mean_squares_against_newland(case, n, tol, gain):

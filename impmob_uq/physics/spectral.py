@@ -260,8 +260,9 @@ PEAK_FIT_TOLERANCE = 0.05
 PEAK_RESOLVED_STEPS = 2.0
 #: a peak's correction is summed over the grid intervals within this many half-widths of it ...
 PEAK_WINDOW_HALF_WIDTHS = 50.0
-#: ... and at most this many intervals on each side
-PEAK_WINDOW_INTERVALS = 64
+#: ... and at most this many intervals on each side; beyond, the Euler-Maclaurin end terms
+PEAK_WINDOW_INTERVALS = 48
+PEAK_TAIL_TERMS = True
 
 
 def _fit_peaks(f, q):
@@ -351,17 +352,23 @@ def _fit_peaks(f, q):
     return row[keep], centre[keep], c[keep], z[keep]
 
 
-def _pole_integral(f_lo, f_hi, c, z):
-    """Exact integral over ``f_lo..f_hi`` of ``2 Re(c / (f**2 - z))`` (``Im z > 0``): with
-    ``w = sqrt(z)`` the antiderivative of ``1 / (f**2 - z)`` is ``ln((f - w) / (f + w)) / (2 w)``,
-    written as ratios over the interval (no branch cut is crossed for real f)."""
+def _pole_antiderivative(t, c, z):
+    """An antiderivative of ``2 Re(c / (t**2 - z))`` (``Im z > 0``) at real ``t >= 0``: with
+    ``w = sqrt(z)``, ``Re(c (ln(t - w) - ln(t + w)) / w)``, each logarithm continuous for real t
+    (``t - w`` stays below the real axis, ``t + w`` right of the imaginary one)."""
     w = np.sqrt(z)
-    d = f_hi - f_lo
-    return 2.0 * np.real(c * (np.log1p(d / (f_lo - w)) - np.log1p(d / (f_lo + w))) / (2.0 * w))
+    return np.real(c * (np.log(t - w) - np.log(t + w)) / w)
+
+
+def _pole_slope(f, c, z):
+    """d/df of ``2 Re(c / (f**2 - z))``."""
+    return np.real(-4.0 * f * c / (f * f - z) ** 2)
 
 
 def _pole_value(f, c, z):
-    return 2.0 * np.real(c / (f * f - z))
+    """``2 Re(c / (f**2 - z))`` in real arithmetic."""
+    d = f * f - z.real
+    return 2.0 * (c.real * d - c.imag * z.imag) / (d * d + z.imag * z.imag)
 
 
 def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
@@ -439,40 +446,60 @@ def _peak_block(f, q, e):
     """Corrections (M,) and band corrections (M, n_bands) or None of the rows ``q`` (M, n)."""
     m, n = q.shape
     row, centre, c, z = _fit_peaks(f, q)
-    # the intervals of each peak: centre - J .. centre + J - 1, within the half-widths of its pole
-    j = centre[:, None] + np.arange(-PEAK_WINDOW_INTERVALS, PEAK_WINDOW_INTERVALS)[None, :]  # (K, 2J)
-    jc = np.clip(j, 0, n - 2)
-    lo, hi = f[jc], f[jc + 1]
+    # the intervals of each peak: at most J each side of it, within the half-widths of its pole
+    # (a run of intervals j0..j1); the model on the points of the run and its trapezoid sums
+    half = PEAK_WINDOW_INTERVALS
+    pts = centre[:, None] + np.arange(-half, half + 1)[None, :]  # (K, 2J + 1) grid points
+    valid = (pts >= 0) & (pts <= n - 1)
+    fp = f[np.clip(pts, 0, n - 1)]
     f0 = np.sqrt(z.real)[:, None]
     reach = PEAK_WINDOW_HALF_WIDTHS * (z.imag / (2.0 * np.sqrt(z.real)))[:, None]
-    inside = (j >= 0) & (j <= n - 2) & (lo >= f0 - reach) & (hi <= f0 + reach)  # a run of intervals
+    inside = valid[:, :-1] & valid[:, 1:] & (fp[:, :-1] >= f0 - reach) & (fp[:, 1:] <= f0 + reach)  # (K, 2J)
     cc, zz = c[:, None], z[:, None]
-    with np.errstate(invalid="ignore", over="ignore"):
-        trap = 0.5 * (hi - lo) * (_pole_value(lo, cc, zz) + _pole_value(hi, cc, zz))
-        part = np.where(inside, _pole_integral(lo, hi, cc, zz) - trap, 0.0)
-    corr = np.zeros(m * (n - 1))
-    np.add.at(corr, (row[:, None] * (n - 1) + jc).ravel(), part.ravel())  # in order: row by row
-    corr = corr.reshape(m, n - 1)
-    total = np.sum(corr, axis=-1)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        model = _pole_value(fp, cc, zz)
+        trap = np.where(inside, 0.5 * (fp[:, 1:] - fp[:, :-1]) * (model[:, :-1] + model[:, 1:]), 0.0)
+    has = inside.any(axis=1)
+    first = np.where(has, np.argmax(inside, axis=1), 0)  # local interval index of the run's start
+    count = inside.sum(axis=1)
+    k_idx = np.arange(centre.size)
+    f_a = fp[k_idx, first]
+    f_b = fp[k_idx, first + count]
+    with np.errstate(invalid="ignore"):
+        g_a = _pole_antiderivative(f_a, c, z)
+        corr = np.where(has, _pole_antiderivative(f_b, c, z) - g_a - trap.sum(axis=1), 0.0)
+        if PEAK_TAIL_TERMS:
+            # beyond the run, where the grid goes on, the model is smooth: its trapezoid error
+            # there is the Euler-Maclaurin end term, h**2 / 12 times the slope at the run's end
+            ja = centre - half + first  # global index of the run's first point
+            jb = ja + count  # ... and of its last
+            h_a = np.where(ja > 0, f[np.clip(ja, 1, n - 1)] - f[np.clip(ja - 1, 0, n - 2)], 0.0)
+            h_b = np.where(jb < n - 1, f[np.clip(jb + 1, 1, n - 1)] - f[np.clip(jb, 0, n - 2)], 0.0)
+            tail_a = np.where(has, -h_a**2 * _pole_slope(f_a, c, z) / 12.0, 0.0)  # the grid before the run
+            corr = corr + tail_a + np.where(has, h_b**2 * _pole_slope(f_b, c, z) / 12.0, 0.0)
+        else:
+            tail_a = np.zeros(centre.size)
+    total = np.zeros(m)
+    np.add.at(total, row, corr)  # the peaks in order, row by row
     if e is None:
         return total, None
-    cum = np.concatenate([np.zeros((m, 1)), np.cumsum(corr, axis=-1)], axis=-1)
-    first = np.where(inside.any(axis=1), j[:, 0] + np.argmax(inside, axis=1), n)
-    last = first + inside.sum(axis=1) - 1
+    cum = np.concatenate([np.zeros((centre.size, 1)), np.cumsum(trap, axis=1)], axis=1)  # (K, 2J + 1)
+    j0 = centre - half + first  # global interval index of the run's start
+    j1 = j0 + count - 1
 
     def at(edge):  # the correction from f[0] to edge, (M,)
         k = int(np.clip(np.searchsorted(f, edge, side="right") - 1, 0, n - 2))
         tau = (edge - f[k]) / (f[k + 1] - f[k])
-        if tau <= 0:
-            return cum[:, k].copy()
-        if tau >= 1:
-            return cum[:, k + 1].copy()
-        out = cum[:, k].copy()
-        hit = np.flatnonzero((first <= k) & (k <= last))  # peaks whose window holds interval k
-        if hit.size:
-            ck, zk = c[hit], z[hit]
-            t_k = 0.5 * (f[k + 1] - f[k]) * (_pole_value(f[k], ck, zk) + _pole_value(f[k + 1], ck, zk))
-            np.add.at(out, row[hit], _pole_integral(f[k], edge, ck, zk) - tau * t_k)
+        out = np.zeros(m)
+        done = has & ((k > j1) | ((k == j1) & (tau >= 1.0)))
+        np.add.at(out, row[done], corr[done])
+        part = np.flatnonzero(has & ~done & (k >= j0))  # the edge inside the run
+        if part.size:
+            local = k - (centre[part] - half)  # interval k within the peak's points
+            t_k = cum[part, local + 1] - cum[part, local]
+            value = (_pole_antiderivative(np.full(part.size, edge), c[part], z[part]) - g_a[part]
+                     - cum[part, local] - tau * t_k + tail_a[part])
+            np.add.at(out, row[part], value)
         return out
 
     return total, np.stack([at(hi_e) - at(lo_e) for lo_e, hi_e in e], axis=-1)
