@@ -220,7 +220,8 @@ def test_study_key_and_an_adaptive_grid_sized_with_the_rule():
     from impmob_uq.solver import solve
     from impmob_uq.study.config import load_study
 
-    lines = 'min_hz = 20.0\nmax_hz = 2000.0\npoints = 1000\nspacing = "adaptive"\npilot_samples = 0\ncheck_samples = 0\n'
+    lines = ('min_hz = 20.0\nmax_hz = 2000.0\npoints = 1000\nspacing = "adaptive"\npilot_samples = 0\n'
+             'check_samples = 0\n')
     trap = load_study(_quick_text(lines), base_dir=STUDIES)
     peak = load_study(_quick_text(lines + 'quadrature = "peak"\n'), base_dir=STUDIES)
     assert trap.frequency.quadrature == "trapezoid" and peak.frequency.quadrature == "peak"

@@ -387,11 +387,13 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
       ``1 / psd`` quadratic in ``f**2``, checked at the points two away;
 
     a fit is kept when it reproduces those points within :data:`PEAK_FIT_TOLERANCE` and its pole
-    is complex with ``Re z > 0``; a peak whose half-width exceeds :data:`PEAK_RESOLVED_STEPS`
+    is complex with ``sqrt(Re z)`` between the maximum's neighbours (a sampled maximum brackets
+    the peak; at a grid end, within two steps beyond it); a peak whose half-width exceeds :data:`PEAK_RESOLVED_STEPS`
     local steps is resolved and gets none. A kept peak adds the exact integral of ``L`` (closed
     form) minus the trapezoid sum of ``L`` on the same grid points, over the grid intervals within
     :data:`PEAK_WINDOW_HALF_WIDTHS` half-widths of it (at most :data:`PEAK_WINDOW_INTERVALS` each
-    side): the trapezoid rule's own error on the model, so that the rule is exact for a single
+    side; beyond, where ``L`` is smooth on the grid, the Euler-Maclaurin end terms
+    ``h**2 / 12 L'``): the trapezoid rule's own error on the model, so that the rule is exact for a single
     mode's ``|H|**2`` on any grid and the remainder ``psd - sum of L`` is left to the trapezoid
     rule. A band edge inside an interval takes the interval's exact part inside the band minus its
     trapezoid sum times the fraction the trapezoid rule gives the band (:func:`band_weights`).
