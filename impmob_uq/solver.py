@@ -88,6 +88,8 @@ class TruncationWarning(UserWarning):
 def check_frequency_grid(f_hz) -> np.ndarray:
     """Validate an analysis grid: 1-D, finite, positive, strictly increasing [Hz]."""
     f = np.asarray(f_hz, dtype=float)
+    if f.ndim == 1 and f.size >= 2 and 0.0 < f[0] and f[-1] < np.inf and (np.diff(f) > 0).all():
+        return f  # increasing from a positive first to a finite last frequency: all finite and > 0
     if f.ndim != 1 or f.size < 2:
         raise InputError(f"frequency grid: shape {f.shape}; expected a 1-D grid of at least 2 frequencies [Hz]")
     if not np.all(np.isfinite(f)) or np.any(f <= 0):
@@ -130,9 +132,10 @@ class Channels:
         return list(self.table["channel"])
 
     def _copy(self) -> Channels:
-        """A copy with its own table (the lookup keys, never changed after construction, shared)."""
-        c = object.__new__(Channels)
-        object.__setattr__(c, "table", self.table.copy())
+        """A copy with its own table, made on first access to it (the lookup keys, never changed
+        after construction, shared)."""
+        c = object.__new__(_CopiedChannels)
+        object.__setattr__(c, "_source", self)
         object.__setattr__(c, "_keys", self._keys)
         return c
 
@@ -191,6 +194,20 @@ class Channels:
         if hit.size == 0:
             raise InputError(f"channel {name!r}: not an output; channels are {self.names}")
         return int(hit[0])
+
+
+class _CopiedChannels(Channels):
+    """:meth:`Channels._copy`: the table is copied from the source's the first time it is read,
+    so that a solve whose caller never reads it (the runner) does not pay for the copy."""
+
+    @property
+    def table(self) -> pd.DataFrame:
+        t = self.__dict__.get("_table")
+        if t is None:
+            t = self._source.table.copy()
+            object.__setattr__(self, "_table", t)
+            object.__setattr__(self, "_source", None)
+        return t
 
 
 @dataclass(frozen=True)
