@@ -107,3 +107,16 @@ def test_each_result_has_its_own_channel_table():
     assert again.names == sv._build_channels(s, True, True).names
     assert sv.build_channels(s).names == again.names
     assert again.index(s.units[0].name, "accel", s.units[0].interface_dofs[0]) == 0
+
+
+@pytest.mark.parametrize("grid", [[10.0, np.nan, 30.0], [10.0, 20.0, np.inf], [10.0, np.inf, np.inf],
+                                  [0.0, 10.0], [-np.inf, 10.0], [10.0, 10.0, 20.0], [30.0, 20.0], [10.0],
+                                  [[10.0, 20.0]]])
+def test_the_grid_fast_path_lets_no_bad_grid_through(grid):
+    # check_frequency_grid accepts a grid at once when it increases from a positive first to a
+    # finite last value; every other grid takes the detailed checks and raises an InputError
+    from impmob_uq.errors import InputError
+
+    with pytest.raises(InputError, match="frequency grid"):
+        sv.check_frequency_grid(grid)
+    assert np.array_equal(sv.check_frequency_grid([1e-3, 2.0, 1e6]), [1e-3, 2.0, 1e6])
