@@ -57,16 +57,20 @@ def test_residual_column_only_when_the_residual_is_nonzero():
     # plus one column holding G_res's upper triangle (0 on the Q rows) when G_res != 0
     n, p = 21, 8
     rng = np.random.default_rng(0)
-    pq = rng.standard_normal((1, n, 44))
+    pp_tri = rng.standard_normal((1, n, 36))
+    qq = rng.standard_normal((1, n, 8))
     g = rng.standard_normal((3, p, p))
     g = (g + np.swapaxes(g, 1, 2)).reshape(3, p * p)
-    with_g = fused._modal_sym(pq, g, p)
+    with_g = fused._modal_sym(pp_tri, qq, g, p)
     assert with_g.shape == (3, 44, n + 1)
     iu, ju = np.triu_indices(p)
     assert np.array_equal(with_g[:, :36, n], g.reshape(3, p, p)[:, iu, ju])
     assert np.array_equal(with_g[:, 36:, n], np.zeros((3, 8)))
-    assert np.array_equal(with_g[1, :, :n], pq[0].T)
-    assert fused._modal_sym(pq, np.zeros((1, p * p)), p).shape == (1, 44, n)
+    assert np.array_equal(with_g[1, :36, :n], pp_tri[0].T)
+    assert np.array_equal(with_g[2, 36:, :n], qq[0].T)
+    assert fused._modal_sym(pp_tri, qq, np.zeros((1, p * p)), p).shape == (1, 44, n)
+    # the pivoted kernel's layout: (S|1, n, K)
+    assert np.array_equal(fused._modal_kernel(pp_tri, qq)[0], np.concatenate([pp_tri[0], qq[0]], axis=1))
 
 
 def test_transfer_functions_keep_their_sign():

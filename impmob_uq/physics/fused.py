@@ -326,18 +326,31 @@ def _triu(p: int) -> tuple[np.ndarray, np.ndarray]:
     return np.triu_indices(p)
 
 
-def _modal_sym(pq: np.ndarray, g_res: np.ndarray, p: int) -> np.ndarray:
-    """The symmetric kernel's modal matrix (S|1, K, n or n + 1): ``pq`` transposed and, for a
-    nonzero residual G_res (S|1, p*p), one more column with its upper triangle (0 on the Q rows)."""
+def _modal_sym(pp_tri: np.ndarray, qq: np.ndarray, g_res: np.ndarray, p: int) -> np.ndarray:
+    """The symmetric kernel's modal matrix (S|1, K, n or n + 1), K = n_tri + p n_src: the rows
+    phi phi^T (upper triangle; ``pp_tri`` (S|1, n, n_tri)) and Q (``qq`` (S|1, n, p n_src)) over
+    the modes, and, for a nonzero residual G_res (S|1, p*p), one more column with its upper
+    triangle (0 on the Q rows)."""
     iu, ju = _triu(p)
-    g_tri = g_res.reshape(g_res.shape[0], p, p)[:, iu, ju]
-    if not np.any(g_tri):
-        return np.ascontiguousarray(np.swapaxes(pq, 1, 2))
-    sq, n, k = pq.shape
-    out = np.zeros((max(sq, g_tri.shape[0]), k, n + 1))
-    out[:, :, :n] = np.swapaxes(pq, 1, 2)
-    out[:, :iu.size, n] = g_tri
+    n_tri = iu.size
+    g_tri = g_res[:, iu * p + ju]
+    has_g = bool(np.any(g_tri))
+    n = pp_tri.shape[1]
+    sq = max(pp_tri.shape[0], qq.shape[0], g_tri.shape[0] if has_g else 1)
+    out = np.empty((sq, n_tri + qq.shape[2], n + has_g))
+    out[:, :n_tri, :n] = np.swapaxes(pp_tri, 1, 2)
+    out[:, n_tri:, :n] = np.swapaxes(qq, 1, 2)
+    if has_g:
+        out[:, :n_tri, n] = g_tri
+        out[:, n_tri:, n] = 0.0
     return out
+
+
+def _modal_kernel(pp_tri: np.ndarray, qq: np.ndarray) -> np.ndarray:
+    """``_kernel``'s modal matrix (S|1, n, K): the upper triangle of phi phi^T, then Q."""
+    sq = max(pp_tri.shape[0], qq.shape[0])
+    return np.concatenate([np.broadcast_to(pp_tri, (sq,) + pp_tri.shape[1:]),
+                           np.broadcast_to(qq, (sq,) + qq.shape[1:])], axis=-1)
 
 
 def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, block_dofs, use_symmetric=True,
@@ -389,8 +402,11 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     if symmetric:  # the symmetric form adds 1 / M~ (Eq. 16): a unit without any mass needs the other form
         mass = np.abs(ua.residual_mass[:, :, 0, 0])  # (S, n_blocks)
         lm = np.abs(ua.participation[:, :, 0])  # (S, m)
-        for b in range(mass.shape[1]):
-            mass[:, b] += lm[:, int(ua.mode_ptr[b]):int(ua.mode_ptr[b + 1])].sum(axis=1)
+        if lm.shape[1] and np.all(np.diff(ua.mode_ptr) > 0):  # every block has modes: one reduceat
+            mass += np.add.reduceat(lm, ua.mode_ptr[:-1], axis=1)
+        else:
+            for b in range(mass.shape[1]):
+                mass[:, b] += lm[:, int(ua.mode_ptr[b]):int(ua.mode_ptr[b + 1])].sum(axis=1)
         symmetric = bool(np.all(mass > 0))
         if not symmetric:
             ua = _with_directions(ua)
@@ -408,25 +424,26 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                          np.zeros((1, 1, 1)))
     status = np.array([-1, -1], dtype=np.int64)
     iu, ju = _triu(p)
-    sq = max(pp.shape[0], qq.shape[0])
-    pq = np.concatenate([np.broadcast_to(pp[..., iu, ju], (sq,) + pp.shape[1:2] + iu.shape),
-                         np.broadcast_to(qq.reshape(qq.shape[0], qq.shape[1], p * n_src), (sq, qq.shape[1], p * n_src))],
-                        axis=-1)
+    pp_tri = pp[..., iu, ju]  # (S|1, n, n_tri)
+    qq = qq.reshape(qq.shape[0], qq.shape[1], p * n_src)
     if gres_factor is None:  # r = 1 (Eq. 20): an empty factor, the kernels skip the product
         grf = np.ones((1, 0), complex)
     else:
         grf = np.asarray(gres_factor, complex)
     car = CarrierArrays(np.ascontiguousarray(omega, float), np.ascontiguousarray(wn2, float),
                         np.ascontiguousarray(dc1, float), np.ascontiguousarray(dc0, float),
-                        np.ascontiguousarray(pq, float),
+                        np.zeros((1, 1, 1)),  # the modal matrix: each kernel's own layout below
                         np.ascontiguousarray(np.real(gres).reshape(gres.shape[0], p * p), float),
                         np.ascontiguousarray(grf.real, float), np.ascontiguousarray(grf.imag, float),
                         np.ascontiguousarray(np.real(rr), float))
     if symmetric:
         weak = np.zeros((S, nf), np.int8)
-        _kernel_sym(car._replace(modal=_modal_sym(pq, car.g_res, p)), ua, out, weak, pso,
+        _kernel_sym(car._replace(modal=_modal_sym(pp_tri, qq, car.g_res, p)), ua, out, weak, pso,
                     float(WEAK_PIVOT_RATIO), int(stop_after))
-        for s in np.flatnonzero(weak.any(axis=1)):  # weak pivots: the pivoted kernel on those frequencies
+        redo = np.flatnonzero(weak.any(axis=1))
+        if redo.size:
+            car = car._replace(modal=np.ascontiguousarray(_modal_kernel(pp_tri, qq), float))
+        for s in redo:  # weak pivots: the pivoted kernel on those frequencies
             fi = np.flatnonzero(weak[s])
             sub_out = Outputs(*(np.empty((1, fi.size) + x.shape[2:], complex) for x in out))
             sub_car = car._replace(omega=car.omega[fi], wn2=car.wn2[s:s + 1], damp_per_omega=car.damp_per_omega[s:s + 1],
@@ -456,7 +473,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                 for x, o in zip(out, sub_out):
                     x[s, fi] = o[0]
     else:
-        _kernel(car, ua, out, status)
+        _kernel(car._replace(modal=np.ascontiguousarray(_modal_kernel(pp_tri, qq), float)), ua, out, status)
     if status[0] >= 0:
         raise SolverError(
             f"singular interface matrix (I + M~ A_c) at sample {int(status[0])}, frequency index {int(status[1])}"
