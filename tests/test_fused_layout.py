@@ -124,3 +124,21 @@ def test_the_grid_fast_path_lets_no_bad_grid_through(grid):
     with pytest.raises(InputError, match="frequency grid"):
         sv.check_frequency_grid(grid)
     assert np.array_equal(sv.check_frequency_grid([1e-3, 2.0, 1e6]), [1e-3, 2.0, 1e6])
+
+
+def test_a_results_channels_pickle_and_read_like_the_table():
+    # a result's channels (copied from the cache on first read of the table) go through pickle,
+    # as to and from a worker process, before and after the table was read
+    import pickle
+
+    s = _batched()
+    f = np.geomspace(20.0, 2000.0, 16)
+    ref = sv._build_channels(s, True, True)
+    for touch in (False, True):
+        ch = solve(s, f).channels
+        if touch:
+            assert ch.names == ref.names
+        back = pickle.loads(pickle.dumps(ch))
+        pd.testing.assert_frame_equal(back.table, ref.table)
+        assert back.index(s.units[1].name, "force", s.units[1].interface_dofs[0]) == \
+            ref.index(s.units[1].name, "force", s.units[1].interface_dofs[0])
