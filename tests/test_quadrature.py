@@ -44,12 +44,23 @@ def _sdof_grid(n):
     return np.concatenate([[0.0], np.geomspace(1.0, 1e4, n)])
 
 
+@pytest.fixture(params=["numpy", "compiled"])
+def twin(request, monkeypatch):
+    """Run a test with the numpy twin of the peak corrections, then with the compiled one."""
+    from impmob_uq.physics import spectral
+
+    if request.param == "compiled":
+        pytest.importorskip("numba")
+    monkeypatch.setattr(spectral, "HAVE_PEAK_FUSED", request.param == "compiled")
+    return request.param
+
+
 @pytest.mark.parametrize("n, tol", [(80, 5e-5), (120, 3e-5), (200, 1e-5)])
-def test_miles_exact_mean_square_on_coarse_grids_at_any_offset(n, tol):
+def test_miles_exact_mean_square_on_coarse_grids_at_any_offset(n, tol, twin):
     # Q = 50 (half-width 1 % of fn) on 80-200 log points over four decades: steps of 12.4, 8.0
     # and 4.7 %, the peak undersampled 5-12 times. Measured over 8 offsets of the mode between two
     # points: the trapezoid rule is off by 27-280 % (n = 80), 32-160 % (120), 12-69 % (200); the
-    # peak rule by at most 2.2e-5, 1.3e-5 and 4.3e-6
+    # peak rule by at most 2.2e-5, 1.3e-5 and 3.6e-6
     f = _sdof_grid(n)
     step = f[51] / f[50]
     asd = 0.04  # g^2/Hz
@@ -66,7 +77,7 @@ def test_miles_exact_mean_square_on_coarse_grids_at_any_offset(n, tol):
 
 @pytest.mark.parametrize("case, n, tol, gain", [
     ((0.5, 2.0, 0.05), 100, 5e-4, 300),   # the paper's Fig. 3 case: trapezoid 1.6e-1, peak 4.1e-4
-    ((0.5, 2.0, 0.05), 200, 5e-5, 250),   # trapezoid 1.0e-2, peak 3.5e-5
+    ((0.5, 2.0, 0.05), 200, 5e-5, 250),   # trapezoid 1.0e-2, peak 3.3e-5
     ((0.2, 1.05, 0.01), 300, 1e-2, 25),   # close modes (13 % apart), Q = 50: trapezoid 1.9-2.2e-1, peak 1.1e-3-7.1e-3
 ])
 def test_two_dof_mean_squares_against_newland(case, n, tol, gain):
@@ -92,7 +103,7 @@ def test_modes_closer_than_the_fit_fall_back_to_the_trapezoid_rule():
         3.5e-2, rel=0.05)
 
 
-def test_resolved_and_smooth_spectra_get_no_correction():
+def test_resolved_and_smooth_spectra_get_no_correction(twin):
     f = np.geomspace(20.0, 2000.0, 3000)  # 0.15 % steps: Q = 50 (1 % half-width) is resolved
     psd = np.stack([transmissibility2(f, 300.0, 50.0), np.full(f.size, 0.01), f**-2.0, np.zeros(f.size)])
     total, bands = peak_corrections(f, psd, [[100.0, 400.0], [25.0, 26.0]])
@@ -100,7 +111,7 @@ def test_resolved_and_smooth_spectra_get_no_correction():
     np.testing.assert_array_equal(rms(f, psd, quadrature="peak"), rms(f, psd))
 
 
-def test_band_mean_squares_against_quad():
+def test_band_mean_squares_against_quad(twin):
     # two modes (230 and 1100 Hz, Q = 40) on a 150-point log grid over 20-2000 Hz (3.1 % steps,
     # the peaks' half-widths 1.25 %), one-third octave bands whose edges fall inside intervals
     from impmob_uq.physics.spectral import octave_bands
@@ -122,7 +133,7 @@ def test_band_mean_squares_against_quad():
                                mean_square(f, psd(f), quadrature="peak"), rtol=1e-12)
 
 
-def test_rows_are_independent_and_any_axis_works():
+def test_rows_are_independent_and_any_axis_works(twin):
     rng = np.random.default_rng(4)
     f = np.geomspace(20.0, 2000.0, 120)
     fn = rng.uniform(40.0, 1500.0, (6, 3))
@@ -141,6 +152,60 @@ def test_rows_are_independent_and_any_axis_works():
     np.testing.assert_array_equal(b2, np.moveaxis(bands, -1, 1))
     np.testing.assert_array_equal(mean_square(f, moved, axis=1, quadrature="peak"),
                                   np.trapezoid(moved, f, axis=1) + total)
+
+
+def _twin_rows(f, rng, m):
+    """``m`` rows of 1-7 modes (Q 5-80) anywhere on or just beyond the grid, some of them coupled
+    2-DOF spectra, one zero row and one with 1 % noise."""
+    rows = []
+    for _ in range(m):
+        p = np.zeros(f.size)
+        for _ in range(rng.integers(1, 8)):
+            p += rng.uniform(0.1, 3.0) * transmissibility2(f, rng.uniform(0.9 * f[0], 1.05 * f[-1]), rng.uniform(5, 80))
+        rows.append(p)
+    w = f / 100.0
+    rows.append(np.abs(transfer_functions(w, 0.5, 2.0, 0.03, 0.03).load) ** 2)
+    rows.append(np.abs(transfer_functions(w, 0.2, 1.05, 0.01, 0.01).carrier) ** 2)
+    rows.append(np.zeros(f.size))
+    rows.append(rows[0] * (1.0 + 0.01 * rng.standard_normal(f.size)))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("n", [60, 337, 500])
+def test_compiled_and_numpy_twins_agree(n):
+    # the compiled twin (physics/peak_fused.py) does the numpy twin's arithmetic per row in scalar
+    # loops: the same fits, acceptance, windows, end terms and band partials. Measured: they agree
+    # to 6.3e-16 of the row's mean square (rounding: sums in another order); asked: 1e-12
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(n)
+    f = np.geomspace(20.0, 2000.0, n)
+    rows = _twin_rows(f, rng, 120)
+    psd = np.moveaxis(rows.reshape(4, -1, n), -1, 1)  # (4, F, channels): the runner's layout
+    edges = np.array([[10.0, 25.0], [25.0, 31.5], [31.5, 250.0], [250.0, 251.0], [1500.0, 2500.0], [90.0, 90.0]])
+    a = peak_corrections(f, psd, edges, axis=1, use_compiled=False)
+    b = peak_corrections(f, psd, edges, axis=1, use_compiled=True)
+    scale = np.trapezoid(psd, f, axis=1) + 1e-300
+    assert np.count_nonzero(a[0]) > 0.3 * a[0].size  # the rule is exercised, not skipped
+    assert np.max(np.abs(a[0] - b[0]) / scale) < 1e-12
+    assert np.max(np.abs(a[1] - b[1]) / scale[:, None, :]) < 1e-12
+    assert b[1].shape == (4, edges.shape[0], psd.shape[-1])
+    # accepted or not alike: a correction is zero in one twin exactly where it is in the other
+    np.testing.assert_array_equal(a[0] == 0.0, b[0] == 0.0)
+    # any axis, a single row
+    for axis, q in ((0, rows.T), (-1, rows), (-1, rows[5])):
+        t_np, _ = peak_corrections(f, q, axis=axis, use_compiled=False)
+        t_jit, _ = peak_corrections(f, q, axis=axis, use_compiled=True)
+        np.testing.assert_allclose(t_jit, t_np, rtol=0, atol=1e-12 * np.max(np.trapezoid(q, f, axis=axis)))
+
+
+def test_compiled_twin_needs_numba(monkeypatch):
+    from impmob_uq.physics import spectral
+
+    monkeypatch.setattr(spectral, "_peak_fused", None)
+    f = np.geomspace(20.0, 2000.0, 10)
+    with pytest.raises(InputError, match="use_compiled"):
+        peak_corrections(f, np.ones(10), use_compiled=True)
+    assert peak_corrections(f, np.ones(10), use_compiled=False)[0] == 0.0
 
 
 def test_bad_quadrature_is_rejected():

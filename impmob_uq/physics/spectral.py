@@ -34,11 +34,21 @@ factor ``Q = 1 / (2 zeta)`` [-].
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from impmob_uq.errors import InputError, ShapeError
+
+try:
+    from impmob_uq.physics import peak_fused as _peak_fused
+except ImportError:  # numba not installed: the numpy twin
+    _peak_fused = None
+
+#: the compiled twin of :func:`peak_corrections` is used by default (numba installed and the
+#: environment variable ``IMPMOB_UQ_NUMBA`` not ``"0"``, as for the solver's fused kernel)
+HAVE_PEAK_FUSED = _peak_fused is not None and os.environ.get("IMPMOB_UQ_NUMBA", "1") != "0"
 
 __all__ = [
     "trapezoid_weights",
@@ -260,8 +270,13 @@ PEAK_FIT_TOLERANCE = 0.05
 PEAK_RESOLVED_STEPS = 2.0
 #: a peak's correction is summed over the grid intervals within this many half-widths of it ...
 PEAK_WINDOW_HALF_WIDTHS = 50.0
-#: ... and at most this many intervals on each side; beyond, the Euler-Maclaurin end terms
-PEAK_WINDOW_INTERVALS = 48
+#: ... and at most this many intervals on each side; beyond, the Euler-Maclaurin end terms (their
+#: next term is below (h/d)**2 / 60 of the first at d intervals: 1e-4 at 12). Measured against 12 to
+#: 48: the MetOp-size case on 250-400 log points (32 samples, 37 channels, against 12000 points)
+#: moves by at most 1e-6 in rms, the Miles and Newland oracles of tests/test_quadrature.py by
+#: at most 2e-6 in mean square; what bounds the window is PEAK_WINDOW_HALF_WIDTHS (at 12
+#: half-widths Miles on 80 points is off by 1.4, at 25 by 6.8e-4)
+PEAK_WINDOW_INTERVALS = 12
 PEAK_TAIL_TERMS = True
 
 
@@ -319,12 +334,16 @@ def _fit_peaks(f, q):
         y5 = q[row[:, None], idx5]
         design = np.stack([np.ones_like(sv), sv, -y5 * sv, -y5], axis=-1)  # unknowns n0, n1, d1, d0
         rhs = y5 * sv * sv
-        dt = np.swapaxes(design, -1, -2)
-        normal = dt @ design
-        good = inner & np.all(np.isfinite(normal), axis=(1, 2)) & (np.abs(np.linalg.det(normal)) > 0)
-        normal[~good] = np.eye(4)
-        sol = np.linalg.solve(normal, (dt @ rhs[..., None]))[..., 0]
-        n0, n1, d1, d0 = sol.T
+        full = np.concatenate([design, rhs[..., None]], axis=-1)  # (K, 5 points, 5)
+        aug = np.zeros((centre.size, 4, 5))  # the normal equations | their right-hand side
+        for k in range(5):  # summed point by point, as the compiled twin does
+            aug += full[:, k, :4, None] * full[:, k, None, :]
+        # the normal equations are symmetric positive definite where the fit is determined:
+        # L D L^T without pivoting
+        ok, n0, n1, d1, d0 = _ldl4(*(aug[:, r, s] for r, s in (
+            (0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3),
+            (0, 4), (1, 4), (2, 4), (3, 4))))
+        good = inner & ok
         disc = d0 - 0.25 * d1 * d1
         zs = -0.5 * d1 + 1j * np.sqrt(np.abs(disc))
         model5 = (n0[:, None] + n1[:, None] * sv) / (sv * sv + d1[:, None] * sv + d0[:, None])
@@ -352,6 +371,35 @@ def _fit_peaks(f, q):
     return row[keep], centre[keep], c[keep], z[keep]
 
 
+def _ldl4(a00, a01, a02, a03, a11, a12, a13, a22, a23, a33, b0, b1, b2, b3):
+    """``(ok, u0, u1, u2, u3)``: the solutions of symmetric 4 x 4 systems ``A u = b`` (arrays of
+    their entries, one system per element) by ``L D L^T``; ``ok`` False unless every pivot is
+    positive and finite (A positive definite). The operations and their order are those of the
+    compiled twin (:func:`impmob_uq.physics.peak_fused._ldl4`), so that the two agree to rounding."""
+    fin = np.isfinite(a00) & np.isfinite(a01) & np.isfinite(a02) & np.isfinite(a03) & np.isfinite(a11)
+    fin &= np.isfinite(a12) & np.isfinite(a13) & np.isfinite(a22) & np.isfinite(a23) & np.isfinite(a33)
+    d0 = a00
+    l10 = a01 / d0
+    l20 = a02 / d0
+    l30 = a03 / d0
+    d1 = a11 - l10 * a01
+    l21 = (a12 - l20 * a01) / d1
+    l31 = (a13 - l30 * a01) / d1
+    d2 = a22 - l20 * a02 - l21 * l21 * d1
+    l32 = (a23 - l30 * a02 - l31 * l21 * d1) / d2
+    d3 = a33 - l30 * a03 - l31 * l31 * d1 - l32 * l32 * d2
+    ok = fin & (d0 > 0) & (d1 > 0) & (d2 > 0) & (d3 > 0) & np.isfinite(d0 * d1 * d2 * d3)
+    y0 = b0
+    y1 = b1 - l10 * y0
+    y2 = b2 - l20 * y0 - l21 * y1
+    y3 = b3 - l30 * y0 - l31 * y1 - l32 * y2
+    u3 = y3 / d3
+    u2 = y2 / d2 - l32 * u3
+    u1 = y1 / d1 - l21 * u2 - l31 * u3
+    u0 = y0 / d0 - l10 * u1 - l20 * u2 - l30 * u3
+    return ok, u0, u1, u2, u3
+
+
 def _pole_antiderivative(t, c, z):
     """An antiderivative of ``2 Re(c / (t**2 - z))`` (``Im z > 0``) at real ``t >= 0``: with
     ``w = sqrt(z)``, ``Re(c (ln(t - w) - ln(t + w)) / w)``, each logarithm continuous for real t
@@ -371,7 +419,7 @@ def _pole_value(f, c, z):
     return 2.0 * (c.real * d - c.imag * z.imag) / (d * d + z.imag * z.imag)
 
 
-def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
+def peak_corrections(f_hz, psd, edges_hz=None, axis=-1, *, use_compiled=None):
     """What the peak-corrected trapezoid rule adds to the trapezoid mean square and band mean squares.
 
     Resonance subtraction (singularity subtraction of the resolved-but-undersampled peaks): on a
@@ -398,7 +446,11 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
     rule. A band edge inside an interval takes the interval's exact part inside the band minus its
     trapezoid sum times the fraction the trapezoid rule gives the band (:func:`band_weights`).
 
-    Every number of a row (one sample and channel) depends on that row only.
+    Every number of a row (one sample and channel) depends on that row only. Two twins compute
+    it: numpy (arrays over the peaks of a block of rows) and, with the extra ``fast``, a compiled
+    one (:mod:`impmob_uq.physics.peak_fused`, scalar loops per row, 5-6 us per row of 337-500
+    points with 7-8 corrected peaks, 4-5x faster: ``benchmarks/bench_quadrature.py``); they agree
+    to rounding (6e-16 of the mean square measured).
 
     Parameters
     ----------
@@ -410,6 +462,10 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
         Band edges [Hz], clipped to the grid.
     axis : int
         Frequency axis of ``psd``.
+    use_compiled : bool or None
+        The compiled twin (:mod:`impmob_uq.physics.peak_fused`, extra ``fast``: numba) or the
+        numpy one; both give the same numbers to rounding. None: the compiled one when numba is
+        installed and ``IMPMOB_UQ_NUMBA`` is not ``"0"`` (:data:`HAVE_PEAK_FUSED`).
 
     Returns
     -------
@@ -423,10 +479,20 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
     p = np.asarray(psd, dtype=float)
     _check_axis(f, p, axis)
     axis = axis % p.ndim
+    e = None if edges_hz is None else np.clip(_edges(edges_hz), f[0], f[-1])
+    compiled = HAVE_PEAK_FUSED if use_compiled is None else bool(use_compiled)
+    if compiled and _peak_fused is None:
+        raise InputError("use_compiled: True; expected False or None without numba (the extra 'fast')")
+    before, after = p.shape[:axis], p.shape[axis + 1:]
+    if compiled:  # the rows in place, a view (A, n, B) of psd
+        total, bands = _peak_compiled(f, p.reshape(math.prod(before), f.size, math.prod(after)), e)
+        total = total.reshape(before + after)
+        if bands is None:
+            return total, None
+        return total, np.moveaxis(bands.reshape(before + after + (e.shape[0],)), -1, axis)
     q = np.moveaxis(p, axis, -1)
     lead = q.shape[:-1]
     q = q.reshape(-1, f.size)
-    e = None if edges_hz is None else np.clip(_edges(edges_hz), f[0], f[-1])
     total = np.zeros(q.shape[0])
     bands = None if e is None else np.zeros((q.shape[0], e.shape[0]))
     for r0 in range(0, q.shape[0], _PEAK_ROW_BLOCK):  # bounded memory; rows are independent
@@ -442,6 +508,29 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1):
 
 #: rows (samples x channels) of psd per block of :func:`peak_corrections`
 _PEAK_ROW_BLOCK = 1024
+
+
+def _edge_positions(f, edges):
+    """Interval ``k`` and fraction ``tau`` of each edge (clipped to the grid), as ``_peak_block``'s ``at``."""
+    n = f.size
+    k = np.clip(np.searchsorted(f, edges, side="right") - 1, 0, n - 2)
+    return k, (edges - f[k]) / (f[k + 1] - f[k])
+
+
+def _peak_compiled(f, q3, e):
+    """:func:`peak_corrections` of the rows ``q3[a, :, b]`` ((A, n, B)) by the compiled twin:
+    ``total`` (A, B) and ``bands`` (A, B, n_bands) or None."""
+    flat = np.zeros(0) if e is None else np.ascontiguousarray(e.reshape(-1))
+    k, tau = _edge_positions(f, flat)
+    total = np.empty(q3.shape[::2])
+    at = np.empty(q3.shape[::2] + (flat.size,))
+    _peak_fused.peak_corrections_rows(
+        np.ascontiguousarray(f), q3, k.astype(np.int64), tau, flat,
+        PEAK_FIT_TOLERANCE, PEAK_RESOLVED_STEPS, PEAK_WINDOW_HALF_WIDTHS, PEAK_WINDOW_INTERVALS,
+        PEAK_TAIL_TERMS, total, at)
+    if e is None:
+        return total, None
+    return total, at[..., 1::2] - at[..., 0::2]
 
 
 def _peak_block(f, q, e):
