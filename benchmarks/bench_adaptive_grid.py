@@ -117,7 +117,7 @@ def _other_kind(name, quadrature="trapezoid"):
                                             quadrature=quadrature)
 
 
-def study_row(name, n_held=32, fine_points=FINE, quadrature="trapezoid", tolerance=None):
+def study_row(name, n_held=32, fine_points=FINE, quadrature="trapezoid", tolerance=None, pilots=None):
     """One row of the table (a dict); the adaptive grid is sized with ``quadrature`` and its
     errors are those of that rule (the fixed grid's: the trapezoid rule's)."""
     if name in ("two_dof", "metop_panel_fe/metop_panel_fe"):
@@ -129,6 +129,7 @@ def study_row(name, n_held=32, fine_points=FINE, quadrature="trapezoid", toleran
         space, targets = st.space, st.parameter_targets
         fr = replace(st.frequency, spacing="adaptive", points=MAX_POINTS, quadrature=quadrature)
     fr = fr if tolerance is None else replace(fr, tolerance=tolerance)
+    fr = fr if pilots is None or space is None else replace(fr, pilot_samples=pilots)
     t = time.perf_counter()
     g = fr.adaptive(system, space, targets)
     seconds = time.perf_counter() - t
@@ -164,7 +165,7 @@ def study_row(name, n_held=32, fine_points=FINE, quadrature="trapezoid", toleran
     return out
 
 
-def main(names=ALL, n_held=32, quadrature="trapezoid", tolerance=None):
+def main(names=ALL, n_held=32, quadrature="trapezoid", tolerance=None, pilots=None):
     head = (f"{'study':<32} {'fixed':>5} {'adapt':>5} {'/fixed':>6} {'/1200':>5} {'est':>7} {'true':>7} "
             f"{'check':>7} {'held max':>8} {'>est':>5} {'fixed held':>10} {'band est':>8} {'band true':>9} "
             f"{'fixed band':>10} {'pl':>2} {'nom':>4} {'s':>6}")
@@ -173,7 +174,7 @@ def main(names=ALL, n_held=32, quadrature="trapezoid", tolerance=None):
     for name in names:
         acoustic = "acoustic" in name  # ~3 ms per frequency: fewer held-out samples, a coarser fine grid
         r = study_row(name, n_held=min(n_held, 4) if acoustic else n_held, fine_points=16000 if acoustic else FINE,
-                      quadrature=quadrature, tolerance=tolerance)
+                      quadrature=quadrature, tolerance=tolerance, pilots=pilots)
         rows.append(r)
         print(f"{r['study']:<32} {r['fixed']:5d} {r['adaptive']:5d} {r['per_fixed']:6.2f} {r['per_1200']:5.2f} "
               f"{r['est']:7.1e} {r['true']:7.1e} {r['check']:7.1e} {r['held_max']:8.1e} {r['over_est']:5.2f} "
@@ -191,5 +192,19 @@ if __name__ == "__main__":
                     help="rule the adaptive grid is sized with and measured by (default trapezoid)")
     ap.add_argument("--tolerance", type=float, default=None,
                     help="rms tolerance the adaptive grid is sized with (default the study's, 1e-3)")
+    ap.add_argument("--log-floor", type=int, default=None,
+                    help="with --quadrature peak: points of the log floor of placement peaks "
+                         "(default impmob_uq.physics.grid.PEAK_LOG_FLOOR_POINTS)")
+    ap.add_argument("--safety", type=float, default=None,
+                    help="with --quadrature peak: n passes only if n + max(2, safety n) does "
+                         "(default impmob_uq.physics.grid.PEAK_SAFETY_FRACTION)")
+    ap.add_argument("--pilots", type=int, default=None,
+                    help="pilot samples the adaptive grid is sized with (default the study's, 16)")
     a = ap.parse_args()
-    main(tuple(a.studies), a.held, a.quadrature, a.tolerance)
+    from impmob_uq.physics import grid
+
+    if a.log_floor is not None:
+        grid.PEAK_LOG_FLOOR_POINTS = a.log_floor
+    if a.safety is not None:
+        grid.PEAK_SAFETY_FRACTION = a.safety
+    main(tuple(a.studies), a.held, a.quadrature, a.tolerance, a.pilots)

@@ -182,3 +182,36 @@ def test_a_grid_one_point_longer_than_the_solve_slices():
     g = adaptive_frequency_grid(study.system, 20.0, 2000.0, samples=pilot, band_fraction=None, reference_points=257,
                                 placement="log")
     assert g.reference_points == 257 and g.n_rows == 17
+
+
+@pytest.mark.parametrize("placement", ["peaks", "log"])
+def test_peak_rule_sizes_the_grid_on_the_check_rows_with_a_margin(placement):
+    # quadrature "peak": the held-out check rows size the grid with the pilots, each row's rms
+    # within PEAK_SIZING_MARGIN x tolerance (5e-4), and n is taken only when n + max(2, 3 % n)
+    # passes too. The pilot (150 Hz, zeta 0.02) alone is integrated on 20 points, where the
+    # check row's sharper mode (700 Hz, zeta 0.005) is off by 2.9e-2 ("peaks") and 9.4e-3 ("log")
+    # against quad: before the check rows sized the grid, that was the grid. Oracle: quad of the
+    # closed forms; measured: the check row 4.5e-4 on 28 points ("peaks"), 3.7e-4 on 31 ("log"), 5e-4 asked
+    from impmob_uq.physics.grid import PEAK_SAFETY_FRACTION, PEAK_SIZING_MARGIN
+
+    def pilot(f):
+        return sdof(f)[:, None]
+
+    def check(f):
+        return sdof(f, 700.0, 0.005)[None, :, None]
+
+    g = adaptive_grid(pilot, 20.0, 2000.0, tolerance=1e-3, quadrature="peak", placement=placement, check_of=check)
+    bound = PEAK_SIZING_MARGIN * 1e-3
+    assert g.converged and g.check_rms_errors.size == 1 and g.check_rms_errors[0] <= bound
+    assert g.rms_error <= bound and g.n_rows == 1
+    for f0, z in ((150.0, 0.02), (700.0, 0.005)):
+        got = rms(g.f_hz, sdof(g.f_hz, f0, z), quadrature="peak")
+        assert abs(got / exact_rms(f0, z) - 1) <= bound + 1e-7  # the reference grid's own error: 1e-8
+    if placement == "log":  # the safety step: the next log grid holds as well
+        n = g.f_hz.size
+        f = np.geomspace(20.0, 2000.0, n + max(2, int(PEAK_SAFETY_FRACTION * n)))
+        for f0, z in ((150.0, 0.02), (700.0, 0.005)):
+            assert abs(rms(f, sdof(f, f0, z), quadrature="peak") / exact_rms(f0, z) - 1) <= bound + 1e-7
+    # the trapezoid rule keeps its sizing: the check row is reported, not bound
+    t = adaptive_grid(pilot, 20.0, 2000.0, tolerance=1e-3, placement=placement, check_of=check)
+    assert t.rms_error <= 1e-3 and t.check_rms_errors[0] > 1e-3

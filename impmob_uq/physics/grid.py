@@ -34,6 +34,14 @@ only freedom. The numerics behind it:
   square within ``band_tolerance``). The errors on the chosen grid are the returned estimates,
   per pilot row.
 
+* **With the peak rule** (``quadrature="peak"``) the held-out check rows size the grid too
+  (``check_rms_errors`` are then in-sample), every row within :data:`PEAK_SIZING_MARGIN` of the
+  tolerance, and n is taken only when ``n + max(2, PEAK_SAFETY_FRACTION n)`` passes as well: its
+  error on a peak it misfits depends on where the grid falls (not monotone in n, scattered over
+  samples), and sized at the tolerance on the nominal and 16 pilots, 32 held-out samples missed it
+  by up to 2.5x (``benchmarks/bench_adaptive_grid.py --quadrature peak``). The trapezoid rule's
+  sizing is unchanged.
+
 Band mean squares are not bound by default: a band is an open interval of the trapezoid rule,
 with end terms ``h**2/12 (g'(b) - g'(a))`` that are large when a peak sits on an edge; a 1e-2
 band tolerance needed 2-3 x the points the rms needs. Their error is measured (with
@@ -75,6 +83,13 @@ PEAK_HALF_WIDTHS = 4.0
 SMOOTH_WIDTH = 0.1
 PLACEMENTS = ("auto", "peaks", "log")
 DEFAULT_PLACEMENT = "auto"
+#: with ``quadrature="peak"``: n passes when the errors of the sizing rows are within this fraction of
+#: the tolerance (the peak rule's errors scatter from sample to sample: a grid sized at the tolerance
+#: on 17 rows misses it on held-out samples)
+PEAK_SIZING_MARGIN = 0.5
+#: with ``quadrature="peak"``: n is accepted only when n + max(2, n * PEAK_SAFETY_FRACTION) passes too
+#: (the error is not monotone in n: an n that passes by the phases of the pilots' peaks is not taken)
+PEAK_SAFETY_FRACTION = 0.03
 
 
 @dataclass(frozen=True)
@@ -105,6 +120,7 @@ class AdaptiveGrid:
         rms error (largest over channels, against the reference grid) of each held-out check
         row (``check_of``): rows that neither placed the points nor chose their number, so their
         errors are an out-of-sample estimate for the samples of a design; empty without them.
+        With ``quadrature="peak"`` the check rows size the grid with the pilots: in-sample.
     """
 
     f_hz: np.ndarray
@@ -237,7 +253,8 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
                   band_edges_hz=None, reference_points: int = REFERENCE_POINTS, max_points: int | None = None,
                   band_floor: float = BAND_FLOOR, band_tolerance: float | None = DEFAULT_BAND_TOLERANCE,
                   placement: str = DEFAULT_PLACEMENT, base_step: float = BASE_STEP,
-                  smooth_width: float = SMOOTH_WIDTH, check_of=None, quadrature: str = "trapezoid") -> AdaptiveGrid:
+                  smooth_width: float = SMOOTH_WIDTH, check_of=None, quadrature: str = "trapezoid",
+                  safety: float | None = None) -> AdaptiveGrid:
     """The smallest grid on [f_min_hz, f_max_hz] on which the rms (by ``quadrature``) of every channel of
     every row of ``psd_of`` is within ``tolerance`` (relative) of its value on the reference
     grid; every band mean square within ``band_tolerance`` if that is given (module docstring).
@@ -269,10 +286,14 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
     check_of : callable or None
         Like ``psd_of``, for held-out check rows (e.g. other samples): evaluated on the reference
         grid and on the chosen grid only, their errors are reported (``check_rms_errors``), not
-        bound.
+        bound. With ``quadrature="peak"`` they are sizing rows like the pilots (module docstring).
     quadrature : {"trapezoid", "peak"}
         The rule of the rms and band mean squares on the grid (the reference's too):
-        :func:`~impmob_uq.physics.spectral.mean_square`.
+        :func:`~impmob_uq.physics.spectral.mean_square`. With ``"peak"`` every sizing row's rms
+        must be within :data:`PEAK_SIZING_MARGIN` x ``tolerance``.
+    safety : float or None
+        n is accepted only when ``n + max(2, safety * n)`` passes too; None:
+        :data:`PEAK_SAFETY_FRACTION` with the peak rule, 0 (none) with the trapezoid rule.
 
     Returns
     -------
@@ -291,6 +312,11 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         raise InputError(f"adaptive_grid: quadrature {quadrature!r}; expected one of {list(QUADRATURES)}")
     if int(reference_points) < 100:
         raise InputError(f"adaptive_grid: reference_points {reference_points!r}; expected at least 100")
+    peak = quadrature == "peak"
+    safety = (PEAK_SAFETY_FRACTION if peak else 0.0) if safety is None else safety
+    if not (0 <= float(safety) < 1):
+        raise InputError(f"adaptive_grid: safety {safety!r}; expected None or 0 <= safety < 1 (a fraction of n)")
+    safety = float(safety)
     n_max = int(reference_points) // 4 if max_points is None else int(max_points)
     if n_max < MIN_POINTS:
         raise InputError(f"adaptive_grid: max_points {max_points!r}; expected at least {MIN_POINTS}")
@@ -302,6 +328,17 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
         edges = np.asarray(getattr(band_edges_hz, "edges_hz", band_edges_hz), dtype=float).reshape(-1, 2)
         edges = np.clip(edges, fmin, fmax)
         edges = edges[edges[:, 1] > edges[:, 0]]
+    sizing_tolerance = tolerance * (PEAK_SIZING_MARGIN if peak else 1.0)
+    n_pilot = None  # with the peak rule, the check rows size the grid too: the first n_pilot rows are the pilots
+    if peak and check_of is not None:
+        pilots_of, checks_of, check_of = psd_of, check_of, None
+
+        def psd_of(f):
+            nonlocal n_pilot
+            a = _as_batch(pilots_of(f), f.size)
+            n_pilot = a.shape[0]
+            return np.concatenate([a, _as_batch(checks_of(f), f.size)])
+
     f_ref = _reference_grid(fmin, fmax, reference_points, edges)
     p_ref = _as_batch(psd_of(f_ref), f_ref.size)
     ms_ref, band_ref = _mean_squares(f_ref, p_ref, edges, quadrature)
@@ -323,29 +360,38 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
     def errors(make, n):
         f = make(n)
         ms, band = _mean_squares(f, _as_batch(psd_of(f), f.size), edges, quadrature)
-        rows = np.max(np.abs(np.sqrt(ms / scale) - 1.0), axis=-1, initial=0.0)
+        # (a peak correction larger than the trapezoid sum: a mean square below 0, an error of 1)
+        rows = np.max(np.abs(np.sqrt(np.maximum(ms, 0.0) / scale) - 1.0), axis=-1, initial=0.0)
         brows = np.zeros(rows.size) if edges is None else np.max(np.abs(band - band_ref) / base, axis=(1, 2),
                                                                  initial=0.0)
         return f, rows, brows
 
     def ok(e):
-        return float(e[1].max(initial=0.0)) <= tolerance and (
+        return float(e[1].max(initial=0.0)) <= sizing_tolerance and (
             band_tolerance is None or float(e[2].max(initial=0.0)) <= band_tolerance)
+
+    def passes(make, n):
+        """(errors at n, n passes): with ``safety``, n + max(2, safety n) must pass too (the larger
+        n's errors are not reported: the grid is n's)."""
+        e = errors(make, n)
+        if not ok(e) or not safety or n >= n_max:
+            return e, ok(e)
+        return e, ok(errors(make, min(n + max(2, int(safety * n)), n_max)))
 
     def search(make):
         """(errors of the smallest passing n, converged): bisection on n (the error falls with
         n, up to the phases of the peaks)."""
         lo, hi = MIN_POINTS, n_max
-        e_hi = errors(make, hi)
-        if not ok(e_hi):
+        e_hi, good = passes(make, hi)
+        if not good:
             return e_hi, False
-        e_lo = errors(make, lo)
-        if ok(e_lo):
+        e_lo, good = passes(make, lo)
+        if good:
             return e_lo, True
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            e = errors(make, mid)
-            if ok(e):
+            e, good = passes(make, mid)
+            if good:
                 hi, e_hi = mid, e
             else:
                 lo = mid
@@ -357,6 +403,9 @@ def adaptive_grid(psd_of, f_min_hz: float, f_max_hz: float, *, tolerance: float 
                                      float(found[k][0][1].max(initial=0.0))))
     e, converged = found[name]
     check = np.zeros(0)
+    if n_pilot is not None:  # the check rows sized the grid (peak rule): their errors are in-sample
+        check = e[1][n_pilot:]
+        e = (e[0], e[1][:n_pilot], e[2][:n_pilot])
     if check_of is not None:
         c_ref = _mean_squares(f_ref, _as_batch(check_of(f_ref), f_ref.size), None, quadrature)[0]
         c = _mean_squares(e[0], _as_batch(check_of(e[0]), e[0].size), None, quadrature)[0]
