@@ -32,7 +32,12 @@ CalculiX grid of that folder. One core, BLAS on one thread.
 it (``est``, ``true``, ``check``, ``held max``, ``band``), always against the trapezoid rule on
 the fine grid; the ``fixed`` columns stay the trapezoid rule's. ``--tolerance`` sizes the grid
 with another rms tolerance than the study's (1e-3), e.g. 5e-4 for a margin on held-out samples.
+With the peak rule the grid is sized on the nominal, the pilots and the 16 check samples (``check``
+is then in-sample; ``held max`` stays out-of-sample), each within half the tolerance, with the
+safety step of :data:`impmob_uq.physics.grid.PEAK_SAFETY_FRACTION` (``--safety`` sets it);
+``--pilots`` sizes with another number of pilot samples than the study's (16).
 Run:  python benchmarks/bench_adaptive_grid.py [study ...] [--held N] [--quadrature peak] [--tolerance T]
+[--pilots N] [--safety S]
 """
 
 import os

@@ -136,7 +136,7 @@ def main(n_samples=128):
                 print(f"{n:>6} {'1/3' if edges is not None else '-':>5} {solve_us[n]:>7.0f} {us['trapezoid']:>9.1f} "
                       f"{us['peak numpy']:>8.1f} {jit:>8.1f} {us['peak numpy'] / us['trapezoid']:>7.1f} "
                       f"{jit / us['trapezoid']:>8.2f} {us['peak numpy'] / jit:>6.1f} {saved:>7.0f} "
-                      f"{saved / max(extra, 1e-3):>15.0f} {agree:>8.1e}")
+                      f"{saved / max(extra, 1e-3):>15.1f} {agree:>8.1e}")
     print("\nsaved: solve time of 1200 points minus that of n; saved/jit extra: over the compiled peak "
           "rule's cost above the trapezoid rule's on n points (break-even at 1); twins: largest "
           "|numpy - compiled| / mean square")

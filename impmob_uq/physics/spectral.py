@@ -448,9 +448,9 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1, *, use_compiled=None):
 
     Every number of a row (one sample and channel) depends on that row only. Two twins compute
     it: numpy (arrays over the peaks of a block of rows) and, with the extra ``fast``, a compiled
-    one (:mod:`impmob_uq.physics.peak_fused`, scalar loops per row, 5-6 us per row of 337-500
-    points with 7-8 corrected peaks, 4-5x faster: ``benchmarks/bench_quadrature.py``); they agree
-    to rounding (6e-16 of the mean square measured).
+    one (:mod:`impmob_uq.physics.peak_fused`, scalar loops per row, 5-9 us per row of 337-500
+    points with 18 sampled maxima and 7-8 corrected peaks, 3-5x faster:
+    ``benchmarks/bench_quadrature.py``); they agree to rounding (6e-16 of the mean square measured).
 
     Parameters
     ----------
