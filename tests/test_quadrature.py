@@ -306,3 +306,30 @@ def test_study_key_and_an_adaptive_grid_sized_with_the_rule():
                                    + 'quadrature = "simpson"\n'), base_dir=STUDIES)
     assert load_study(_quick_text('min_hz = 20.0\nmax_hz = 2000.0\npoints = 300\nquadrature = "peak"\n'),
                       base_dir=STUDIES).frequency.quadrature == "peak"
+
+
+def test_a_correction_that_would_make_a_mean_square_negative_keeps_the_trapezoid_value(monkeypatch):
+    """A PSD's mean square is positive: where a misfitted peak model's correction would take it to
+    zero or below, the trapezoid number is kept (elementwise), in spectral.mean_square, in
+    band_mean_square and in the runner's reduction; elsewhere the correction is added."""
+    import impmob_uq.physics.spectral as sp
+    from impmob_uq.runner import Reduction, RunContext, reduce_psd
+    from impmob_uq.runner import reduction as red
+
+    assert np.array_equal(sp.corrected_mean_square([2.0, 2.0, 2.0], [-0.5, -2.0, -3.0]), [1.5, 2.0, 2.0])
+    f = np.geomspace(20.0, 2000.0, 60)
+    psd = np.stack([transmissibility2(f, 200.0, 50.0), transmissibility2(f, 300.0, 50.0)], axis=-1)  # (F, 2)
+    trap = np.trapezoid(psd, f, axis=0)
+
+    def fake(f_hz, p, edges_hz=None, axis=-1, **_):  # channel 0 over-corrected to below zero, channel 1 by -1 %
+        shape = list(np.moveaxis(np.asarray(p), axis, -1).shape[:-1])
+        total = np.broadcast_to(np.array([-2.0, -0.01]) * trap, shape).copy()
+        bands = None if edges_hz is None else np.zeros(shape[:-1] + [len(edges_hz), shape[-1]])
+        return total, bands
+
+    monkeypatch.setattr(sp, "peak_corrections", fake)
+    monkeypatch.setattr(red, "peak_corrections", fake)
+    np.testing.assert_allclose(sp.mean_square(f, psd, axis=0, quadrature="peak"), [trap[0], 0.99 * trap[1]], rtol=1e-15)
+    ctx = RunContext(None, (), f, Reduction(quadrature="peak"))
+    r, _, _ = reduce_psd(ctx, psd[None])
+    np.testing.assert_allclose(r[0] ** 2, [trap[0], 0.99 * trap[1]], rtol=1e-13)

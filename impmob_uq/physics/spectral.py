@@ -195,8 +195,17 @@ def mean_square(f_hz, psd, axis=-1, quadrature="trapezoid"):
     _check_axis(f, p, axis)
     out = np.trapezoid(p, f, axis=axis)
     if _quadrature(quadrature) == "peak":
-        out = out + peak_corrections(f, p, axis=axis)[0]
+        out = corrected_mean_square(out, peak_corrections(f, p, axis=axis)[0])
     return out
+
+
+def corrected_mean_square(trapezoid_ms, correction):
+    """The peak-corrected mean squares ``trapezoid_ms + correction`` [unit^2], element by element;
+    where that sum is not positive the peak models misfit (the mean square of a PSD cannot be
+    negative, nor zero with a peak in it) and the trapezoid value is kept."""
+    t = np.asarray(trapezoid_ms, dtype=float)
+    c = t + np.asarray(correction, dtype=float)
+    return np.where(c > 0.0, c, t)
 
 
 def rms(f_hz, psd, axis=-1, quadrature="trapezoid"):
@@ -252,7 +261,7 @@ def band_mean_square(f_hz, psd, edges_hz, axis=-1, quadrature="trapezoid"):
         value = np.sum(part * w[b, i0:i1].reshape(shape), axis=axis)
         out[(slice(None),) * axis + (b,)] = value
     if _quadrature(quadrature) == "peak":
-        out = out + peak_corrections(f, p, edges_hz, axis=axis)[1]
+        out = corrected_mean_square(out, peak_corrections(f, p, edges_hz, axis=axis)[1])
     return out
 
 

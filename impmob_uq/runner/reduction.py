@@ -20,7 +20,7 @@ from functools import cached_property
 import numpy as np
 
 from ..model import CoupledSystem
-from ..physics.spectral import QUADRATURES, band_weights, peak_corrections, trapezoid_weights
+from ..physics.spectral import QUADRATURES, band_weights, corrected_mean_square, peak_corrections, trapezoid_weights
 from ..solver import Channels, build_channels
 from ..uq.apply import Binding
 from .store import fingerprint as _fingerprint
@@ -169,7 +169,7 @@ def reduce_psd(ctx, psd: np.ndarray):
     peak = getattr(red, "quadrature", "trapezoid") == "peak"
     ms = np.sum(psd * w_rms[:, None], axis=-2)
     if peak:
-        ms = ms + peak_corrections(ctx.f_hz, psd, axis=-2)[0]
+        ms = corrected_mean_square(ms, peak_corrections(ctx.f_hz, psd, axis=-2)[0])
     rms = np.sqrt(ms)
     band = None
     if red.band_edges_hz is not None:
@@ -184,6 +184,6 @@ def reduce_psd(ctx, psd: np.ndarray):
                 continue
             i0, i1 = nz[0], nz[-1] + 1
             value = np.sum(ps[:, i0:i1] * w_band[i0:i1, b][:, None], axis=-2)
-            band[:, b] = value if extra is None else value + extra[:, b]
+            band[:, b] = value if extra is None else corrected_mean_square(value, extra[:, b])
     kept = psd[..., ctx.channel_subset(red.psd_quantities)].astype(np.float32) if red.keep_psd else None
     return rms, band, kept
