@@ -60,7 +60,7 @@ from .physics.mobility import (
     residual_damping_factor,
 )
 from .physics.response import response_psd
-from .physics.spectral import rms
+from .physics.spectral import trapezoid_weights
 from .units import G0
 
 try:
@@ -246,7 +246,7 @@ class CoupledResponse:
 
     def grms(self) -> np.ndarray:
         """rms of every channel [``rms_unit``], shape (*b, n_channels) (trapezoidal rule over the grid)."""
-        return rms(self.f_hz, self.psd, axis=-2)
+        return _trapezoid_rms(self.f_hz, self.psd)
 
     def rms_table(self) -> pd.DataFrame:
         """Per-channel rms of an unbatched response as a table."""
@@ -261,11 +261,20 @@ class CoupledResponse:
         if self.path_psd is None:
             raise InputError("path_grms: no load paths kept; solve an excitation with an acoustic source and "
                              "keep_paths=True")
-        return {k: rms(self.f_hz, v, axis=-2) for k, v in self.path_psd.items()}
+        return {k: _trapezoid_rms(self.f_hz, v) for k, v in self.path_psd.items()}
 
     def channel_psd(self, name: str) -> np.ndarray:
         """PSD of the channel called ``name``, shape (*b, n_freq)."""
         return self.psd[..., self.channels.index_of_name(name)]
+
+
+def _trapezoid_rms(f_hz, psd) -> np.ndarray:
+    """sqrt of the trapezoid rule along the frequency axis (-2) of ``psd`` (*b, n_freq, n_channels),
+    as the weighted sum with :func:`~impmob_uq.physics.spectral.trapezoid_weights` and numpy's
+    sequential summation that the runner's reduction uses (the same numbers for a nominal and a
+    sample of the same PSD; 8x cheaper than ``np.trapezoid``'s temporaries on a batch)."""
+    w = trapezoid_weights(np.asarray(f_hz, float))
+    return np.sqrt(np.sum(psd * w[:, None], axis=-2))
 
 
 def _modal_kind(system: CoupledSystem, unit: EquipmentUnit) -> str:

@@ -484,3 +484,23 @@ def test_dof_kind_from_labels_and_explicit():
         Carrier(**base, dof_kinds=["translation", "angle", "translation"])
     with pytest.raises(ShapeError, match=r"carrier.dof_kinds: 2 kinds given for 3 interface DOFs"):
         Carrier(**base, dof_kinds=["translation", "rotation"])
+
+
+def test_grms_is_the_runners_trapezoid_sum_bit_for_bit():
+    """CoupledResponse.grms() (the nominal's rms in a study's tables) is the same weighted sum as
+    the runner's reduction of a sample's PSD (runner.reduction.reduce_psd), bit for bit, and the
+    trapezoid rule of np.trapezoid to rounding (1e-14), batched or not."""
+    from impmob_uq.paper_data import metop_like_system
+    from impmob_uq.physics.spectral import rms as trapezoid_rms
+    from impmob_uq.runner import Reduction, RunContext, reduce_psd
+
+    system = metop_like_system()
+    f = np.geomspace(20.0, 2000.0, 300)
+    r = solve(system, f, check_truncation=False)
+    ctx = RunContext(system, (), f, Reduction())
+    assert np.array_equal(r.grms(), reduce_psd(ctx, r.psd[None])[0][0])
+    np.testing.assert_allclose(r.grms(), trapezoid_rms(f, r.psd, axis=-2), rtol=1e-14)
+    from impmob_uq.solver import _trapezoid_rms
+
+    batch = _trapezoid_rms(f, np.stack([r.psd, 4.0 * r.psd]))  # a sample's numbers do not depend on its batch
+    assert np.array_equal(batch[0], r.grms()) and np.array_equal(batch[1], 2.0 * r.grms())  # sqrt(4 x) = 2 sqrt(x) exactly
