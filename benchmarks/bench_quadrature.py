@@ -27,7 +27,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -40,21 +39,11 @@ from impmob_uq.physics.spectral import (
     trapezoid_weights,
 )
 from impmob_uq.solver import solve
+from bench_solver import batched_system  # the same scattered samples as the solver benchmarks
 
 TRAPEZOID_POINTS = 1200
 PEAK_POINTS = (337, 400, 500)
 CHANNELS = {16: {"include_free": False, "include_modal": False}, 37: {"include_free": True, "include_modal": True}}
-
-
-def batched_system(system, n, seed=0):
-    """``n`` samples of the system: carrier and unit natural frequencies scattered uniformly."""
-    rng = np.random.default_rng(seed)
-    car = system.carrier
-    fn = car.natural_frequency_hz * rng.uniform(0.9, 1.1, (n, car.n_modes))
-    carb = replace(car, natural_frequency_hz=fn, residual=np.broadcast_to(car.residual, (n,) + car.residual.shape))
-    units = [replace(u, natural_frequency_hz=u.natural_frequency_hz * rng.uniform(0.85, 1.15, (n, u.n_modes)))
-             for u in system.units]
-    return replace(system, carrier=carb, units=tuple(units))
 
 
 def best_time(fn, repeat=3):
