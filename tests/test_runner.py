@@ -294,3 +294,24 @@ def test_dask_cluster_does_not_need_port_8787(tmp_path):
     finally:
         held.close()
     np.testing.assert_array_equal(got.rms, ref.rms)
+
+
+def _sigint_disposition_after_quiet(_):
+    from impmob_uq.runner.executor import quiet_worker_sigint
+
+    quiet_worker_sigint()
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+def test_workers_ignore_sigint_from_their_first_task_and_the_main_process_does_not():
+    # a loky worker caught by Ctrl-C between two tasks printed a KeyboardInterrupt traceback from
+    # loky's loop (1 run in ~14 of test_interrupt_during_a_parallel_run_is_quiet): every worker
+    # task now starts with quiet_worker_sigint, which ignores SIGINT in worker processes only
+    from joblib import Parallel, delayed
+
+    from impmob_uq.runner.executor import quiet_worker_sigint
+
+    before = signal.getsignal(signal.SIGINT)
+    quiet_worker_sigint()
+    assert signal.getsignal(signal.SIGINT) is before  # the main process keeps its handler
+    assert Parallel(n_jobs=2, backend="loky")(delayed(_sigint_disposition_after_quiet)(i) for i in range(4)) == [True] * 4

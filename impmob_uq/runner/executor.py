@@ -87,8 +87,28 @@ def evaluate_chunk(ctx: RunContext, index: int, start: int, values: np.ndarray, 
 _WORKER_CACHE: dict = {}
 
 
+def quiet_worker_sigint() -> None:
+    """In a worker process (loky, Dask; not the main process), ignore SIGINT from its first task on.
+
+    Ctrl-C at a terminal reaches the whole process group; the main process handles it (it cancels
+    the run and stops the workers), while a loky worker caught between two tasks would print a
+    KeyboardInterrupt traceback from loky's own loop. Called at the start of every worker task."""
+    import multiprocessing
+
+    global _SIGINT_QUIET
+    if _SIGINT_QUIET or multiprocessing.parent_process() is None:
+        return
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _SIGINT_QUIET = True
+
+
+_SIGINT_QUIET = False
+
+
 def _worker(payload: bytes, key: str, index: int, start: int, values: np.ndarray, fail_fast: bool) -> ChunkResult:
     """Worker entry point: unpickle/prepare the context once per process (cached by fingerprint)."""
+    quiet_worker_sigint()
     ctx = _WORKER_CACHE.get(key)
     if ctx is None:
         _WORKER_CACHE.clear()

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import ImpmobError, InputError
 from ..progress import Progress
 from ..solver import check_frequency_grid
-from .executor import DASK_CONNECT_TIMEOUT_S, _run_tasks, _solve_rows, evaluate_chunk
+from .executor import DASK_CONNECT_TIMEOUT_S, _run_tasks, _solve_rows, evaluate_chunk, quiet_worker_sigint
 from .preflight import check_backend
 from .reduction import FunctionContext, reduce_psd
 from .store import ChunkResult, ChunkStore
@@ -142,6 +142,7 @@ _STREAM_CACHE: dict = {}
 
 def _stream_worker(payload: bytes, key: str, index: int, start: int, task, fail_fast: bool) -> ChunkResult:
     """Worker entry point: the context (and the outputs, batch size) unpickled once per process."""
+    quiet_worker_sigint()
     prepared = _STREAM_CACHE.get(key)
     if prepared is None:
         _STREAM_CACHE.clear()
