@@ -12,8 +12,16 @@ packing and the compiled call alone), min of repeats, interleaved so that the lo
 machine hits every stage alike; the difference between consecutive stops is the stage's cost.
 Times are the CPU time of the calling thread (``time.thread_time``; the kernel and the one BLAS
 thread run on it), which a shared machine's other jobs disturb less than the wall clock; the
-wall-clock figure of solve() + rms is printed beside it, and the load average. Also printed, in the same run: the whole solve() and the rms (the trapezoid weights
-product of the runner), and the pure-numpy path. Run:  python benchmarks/bench_solver_stages.py
+wall-clock figure of solve() + rms is printed beside it, and the load average.
+
+The headline is solve() + rms as the runner does it (``runner.executor._solve_rows``):
+``solve(..., psd_scale=, mean_square_weights=)`` with the trapezoid weights, so that the kernel
+scales the PSDs and adds the mean squares while it stores them (the stage table's last stage
+includes that), then the square root. Printed beside it, in the same run: the two passes over
+the PSDs the runner made before (``psd * scale`` and ``np.sum(psd * w[:, None], axis=-2)``, the
+same bits), the BLAS product ``psd @ w`` that earlier versions of this script timed as "the rms"
+(not the runner's bits: 2e-15 apart), and the pure-numpy path.
+Run:  python benchmarks/bench_solver_stages.py
 """
 
 import os
@@ -51,10 +59,14 @@ def main(n_samples=64, repeat=12):
     car, exc = sb.carrier, sb.excitation
     idx = [sb.unit_dof_indices(u.name) for u in sb.units]
     channels = sv.build_channels(sb, False, False)
-    request = PsdRequest(exc.input_psd(f), *sv._psd_columns(sb, idx, channels, False, False))
-    g = car.residual_compliance()
     w = trapezoid_weights(f)
-    best = {k: np.inf for k, _ in STAGES} | {"solve": np.inf, "rms": np.inf, "numpy": np.inf}
+    scale = np.ones(n_samples)  # the runner's PSD scale (excitation-level parameters; 1 without them)
+    request = PsdRequest(exc.input_psd(f), *sv._psd_columns(sb, idx, channels, False, False), sample_scale=scale,
+                         weights=w)
+    g = car.residual_compliance()
+    runner_kw = kw | {"psd_scale": scale, "mean_square_weights": w}
+    best = {k: np.inf for k, _ in STAGES} | {"solve": np.inf, "rms": np.inf, "numpy": np.inf, "plain": np.inf,
+                                             "scale": np.inf, "sum": np.inf, "blas": np.inf}
     wall = {"solve": np.inf, "rms": np.inf}
 
     def timed(key, fn, *args, **kwargs):
@@ -68,10 +80,15 @@ def main(n_samples=64, repeat=12):
     for r in range(repeat):
         for k, _ in STAGES:
             timed(k, sv._compiled_transfer, omega, car, exc, g, None, sb.units, idx, request, stop_after=k)
-        psd = timed("solve", sv.solve, sb, f, **kw).psd
-        timed("rms", lambda x: np.sqrt(x.transpose(0, 2, 1) @ w), psd)
+        res = timed("solve", sv.solve, sb, f, **runner_kw)
+        timed("rms", np.sqrt, res.mean_square)
+        psd = timed("plain", sv.solve, sb, f, **kw).psd
+        scaled = timed("scale", lambda x: x * scale[:, None, None], psd)
+        ms_ref = timed("sum", lambda x: np.sum(x * w[:, None], axis=-2), scaled)
+        timed("blas", lambda x: np.sqrt(x.transpose(0, 2, 1) @ w), psd)
         if r < 2:
             psd_np = timed("numpy", sv.solve, sb, f, use_compiled=False, **kw).psd
+    assert np.array_equal(res.mean_square, ms_ref) and np.array_equal(res.psd, scaled)
     ms = {k: v / n_samples * 1e3 for k, v in best.items()}
     ms_wall = {k: v / n_samples * 1e3 for k, v in wall.items()}
     err = float(np.max(np.abs(psd_np - psd) / np.max(np.abs(psd), axis=1, keepdims=True)))
@@ -82,9 +99,15 @@ def main(n_samples=64, repeat=12):
     for k, name in STAGES:
         print(f"  {name:<55s} {ms[k] - prev:7.3f}  (cumulative {ms[k]:.3f})")
         prev = ms[k]
-    print(f"  {'rms of 16 channels (psd @ trapezoid weights)':<55s} {ms['rms']:7.3f}")
-    print(f"solve() + rms                                           {ms['solve'] + ms['rms']:7.3f}  "
+    print(f"  {'sqrt of the mean squares the kernel added':<55s} {ms['rms']:7.3f}")
+    print(f"solve() + rms, the runner's (scale and sums in the kernel) {ms['solve'] + ms['rms']:7.3f}  "
           f"(wall clock {ms_wall['solve'] + ms_wall['rms']:.3f})")
+    print("the same bits as the runner's former passes over the PSDs:")
+    print(f"  {'plain solve()':<55s} {ms['plain']:7.3f}")
+    print(f"  {'psd * scale[:, None, None]':<55s} {ms['scale']:7.3f}")
+    print(f"  {'np.sum(psd * w[:, None], axis=-2)':<55s} {ms['sum']:7.3f}")
+    print(f"  {'solve() + those two passes':<55s} {ms['plain'] + ms['scale'] + ms['sum']:7.3f}")
+    print(f"  {'(psd @ w, BLAS: the former rms line, other bits)':<55s} {ms['blas']:7.3f}")
     print(f"pure-numpy path (same numbers, max rel diff {err:.1e})    {ms['numpy']:7.3f}  "
           f"ratio {ms['numpy'] / ms['solve']:.1f}x")
     return ms | {"solve_wall": ms_wall["solve"], "rms_wall": ms_wall["rms"]}

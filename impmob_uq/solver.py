@@ -233,6 +233,9 @@ class CoupledResponse:
         With an acoustic source and ``keep_paths=True``: the PSD of each load path, ``"acoustic"``
         and ``"mechanical"`` (base and force sources), same shape as ``psd``; the paths are
         uncorrelated, so ``psd`` is their sum.
+    mean_square : (*b, n_channels) or None
+        With ``solve(..., mean_square_weights=w)``: ``np.sum(psd * w[:, None], axis=-2)``, bit
+        for bit (with the trapezoid weights, the runner's mean squares; [``rms_unit``^2]).
     """
 
     f_hz: np.ndarray
@@ -243,6 +246,7 @@ class CoupledResponse:
     h_free: np.ndarray | None = None
     path_psd: dict | None = None
     h_reference: dict | None = None
+    mean_square: np.ndarray | None = None
 
     def grms(self) -> np.ndarray:
         """rms of every channel [``rms_unit``], shape (*b, n_channels) (trapezoidal rule over the grid)."""
@@ -581,13 +585,14 @@ def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_req
     sq = max(q.shape[0] for q in qs)
     qq = np.stack([np.broadcast_to(q, (sq, n, p)) for q in qs], axis=-1)
     grf = None if g_res_factor is None else flat(np.asarray(g_res_factor), (len(omega),))
-    hf, hu, a0, hm, psd = fused_transfer_functions(omega, wn**2, dc1, dc0, pp, gres, qq, rr, list(units), idx,
-                                                   psd_request=psd_request, gres_factor=grf,
-                                                   **({} if stop_after is None else {"stop_after": stop_after}))
+    hf, hu, a0, hm, psd, ms = fused_transfer_functions(omega, wn**2, dc1, dc0, pp, gres, qq, rr, list(units), idx,
+                                                       psd_request=psd_request, gres_factor=grf,
+                                                       **({} if stop_after is None else {"stop_after": stop_after}))
     if psd is not None:
-        return None, None, None, None, psd.reshape(lead + psd.shape[1:])
+        return None, None, None, None, psd.reshape(lead + psd.shape[1:]), (
+            None if ms is None else ms.reshape(lead + ms.shape[1:]))
     shape = lead + hf.shape[1:]
-    return hf.reshape(shape), hu.reshape(shape), a0.reshape(shape), hm.reshape(lead + hm.shape[1:]), None
+    return hf.reshape(shape), hu.reshape(shape), a0.reshape(shape), hm.reshape(lead + hm.shape[1:]), None, None
 
 
 def solve(
@@ -601,6 +606,8 @@ def solve(
     use_compiled: bool | None = None,
     keep_paths: bool = False,
     solve_space: str | None = None,
+    psd_scale=None,
+    mean_square_weights=None,
 ) -> CoupledResponse:
     """Coupled response of ``system`` on the grid ``f_hz`` [Hz], Eqs. (13)-(30).
 
@@ -617,12 +624,20 @@ def solve(
     rank, N x N; plain units only) or ``None``: the cheaper of the two
     (:func:`~impmob_uq.physics.coupling.choose_solve_space`). The modal form runs on numpy;
     both give the same numbers to rounding. Not used with an acoustic source.
+
+    ``psd_scale`` (*b,) multiplies each sample's output PSDs, ``psd * psd_scale[..., None, None]``
+    (the runner's excitation-level factor; an unbatched system then gets the scale's batch), and
+    ``mean_square_weights`` (n_freq,) asks for :attr:`CoupledResponse.mean_square`
+    ``= np.sum(psd * w[:, None], axis=-2)`` (the transfer functions are not scaled). The compiled
+    kernel does both while it stores the PSDs (no pass over them afterwards), bit for bit the
+    numbers of those numpy expressions, which every other path evaluates.
     """
     f = check_frequency_grid(f_hz)
+    scale, wts = _scale_and_weights(psd_scale, mean_square_weights, f.size)
     if any(s.kind == "acoustic" for s in system.excitation.sources):
-        return _solve_with_acoustic(system, f, keep_transfer=keep_transfer, include_free=include_free,
-                                    include_modal=include_modal, check_truncation=check_truncation,
-                                    use_compiled=use_compiled, keep_paths=keep_paths)
+        return _scaled(_solve_with_acoustic(system, f, keep_transfer=keep_transfer, include_free=include_free,
+                                            include_modal=include_modal, check_truncation=check_truncation,
+                                            use_compiled=use_compiled, keep_paths=keep_paths), scale, wts)
     if check_truncation:
         _truncation_check(system, f[-1])
     omega = 2.0 * np.pi * f
@@ -648,12 +663,17 @@ def solve(
                                                        residual=residual)
     elif use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
         request = None
+        in_kernel = scale is None  # the kernel applies the sample scale of a batch of its shape only
         if not keep_transfer and (exc.coherence is None or len(exc.sources) == 1):
-            request = PsdRequest(s_in, *structure.psd_columns(system, idx, include_modal, include_free))
-        h_force, h_accel, a0, h_modal, psd = _compiled_transfer(omega, car, exc, g_res, g_res_factor, system.units,
-                                                                idx, request)
+            if not in_kernel:
+                in_kernel = scale.shape == np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units])
+            request = PsdRequest(s_in, *structure.psd_columns(system, idx, include_modal, include_free),
+                                 sample_scale=scale if in_kernel else None, weights=wts if in_kernel else None)
+        h_force, h_accel, a0, h_modal, psd, ms = _compiled_transfer(omega, car, exc, g_res, g_res_factor,
+                                                                    system.units, idx, request)
         if psd is not None:  # the kernel wrote the PSDs (Eqs. 29-30) into the channel columns
-            return CoupledResponse(f_hz=f, psd=psd, channels=channels)
+            out = CoupledResponse(f_hz=f, psd=psd, channels=channels, mean_square=ms)
+            return out if in_kernel else _scaled(out, scale, wts)
     else:
         blocks = [np.asarray(u.apparent_mass_matrix(omega)) for u in system.units]  # Eq. (16), as in Eq. (17)
         h_force, h_accel, a0, h_unit = _numpy_transfer(omega, car, exc, g_res, g_res_factor, blocks, idx,
@@ -681,7 +701,7 @@ def solve(
     # C order (sample, frequency, channel): reductions then never mix samples
     psd = np.ascontiguousarray(stacked[..., _channel_columns(system, idx, include_modal and bool(system.units),
                                                                include_free)])
-    return CoupledResponse(
+    return _scaled(CoupledResponse(
         f_hz=f,
         psd=psd,
         channels=channels,
@@ -689,7 +709,40 @@ def solve(
         h_force=h_force if keep_transfer else None,
         h_free=a0 if keep_transfer else None,
         h_reference=h_ref if keep_transfer else None,
-    )
+    ), scale, wts)
+
+
+def _scale_and_weights(psd_scale, weights, n_freq):
+    """``solve``'s ``psd_scale`` and ``mean_square_weights`` as float arrays (None stays None)."""
+    scale = None if psd_scale is None else np.asarray(psd_scale, dtype=float)
+    if weights is None:
+        return scale, None
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (n_freq,):
+        raise InputError(f"solve: mean_square_weights has shape {w.shape}; expected ({n_freq},), one weight per "
+                         "frequency of the grid")
+    return scale, w
+
+
+def _scaled(resp: CoupledResponse, scale, wts) -> CoupledResponse:
+    """``resp`` with ``solve``'s ``psd_scale`` and ``mean_square_weights`` applied by numpy (the
+    expressions the compiled kernel reproduces)."""
+    if scale is None and wts is None:
+        return resp
+    from dataclasses import replace
+
+    psd, paths = resp.psd, resp.path_psd
+    if scale is not None:
+        try:
+            np.broadcast_shapes(scale.shape, psd.shape[:-2])
+        except ValueError:
+            raise InputError(f"solve: psd_scale has shape {scale.shape}; expected the batch shape "
+                             f"{psd.shape[:-2]} of the system (or one that broadcasts with it)") from None
+        psd = psd * scale[..., None, None]
+        if paths is not None:
+            paths = {k: v * scale[..., None, None] for k, v in paths.items()}
+    ms = None if wts is None else np.sum(psd * wts[:, None], axis=-2)
+    return replace(resp, psd=psd, path_psd=paths, mean_square=ms)
 
 
 def _modal_transfer(omega, units, h_unit):

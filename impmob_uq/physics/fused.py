@@ -91,15 +91,25 @@ class PsdOutputs(NamedTuple):
     cols_modal: np.ndarray  #: (m,) int64 channel of each unit mode (-1 = none)
     col_scale: np.ndarray  #: (n_channels,) SI -> output unit (1/g0^2 on translation accelerations)
     psd: np.ndarray  #: (S, F, n_channels) float64
+    sample_scale: np.ndarray  #: (S,) factor on every PSD of sample s, after col_scale; (0,): none
+    weights: np.ndarray  #: (F,) weights of the mean squares; (0,): none
+    mean_square: np.ndarray  #: (S, n_channels) sum_f psd[s, f, c] weights[f], in frequency order; (1, 1) unused
 
 
 class PsdRequest(NamedTuple):
-    """What :func:`fused_transfer_functions` needs to write PSDs instead of transfer functions."""
+    """What :func:`fused_transfer_functions` needs to write PSDs instead of transfer functions.
+
+    ``sample_scale`` (S,) multiplies every PSD of sample s (after ``col_scale``: the runner's
+    excitation-level factor); ``weights`` (F,) asks for the mean squares
+    ``sum_f psd[s, f, c] weights[f]``, added in frequency order (numpy's
+    ``np.sum(psd * weights[:, None], axis=-2)``, bit for bit)."""
 
     input_psd: np.ndarray  #: (F, n_src) [SI]
     cols: np.ndarray  #: (3, p) int
     cols_modal: np.ndarray  #: (m,) int
     col_scale: np.ndarray  #: (n_channels,)
+    sample_scale: np.ndarray | None = None  #: (S,) or None
+    weights: np.ndarray | None = None  #: (F,) or None
 
 
 @numba.njit(cache=True, fastmath=False, boundscheck=False)
@@ -372,7 +382,8 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     psd_request : PsdRequest or None
         Write the auto-PSDs of uncorrelated sources (Eqs. 29-30) straight into the channel
         columns (-1 = not wanted) instead of the transfer functions, each column multiplied by
-        its ``col_scale``. Only in the symmetric case; else ignored.
+        its ``col_scale`` (and each sample by ``sample_scale``), and, with ``weights``, their
+        weighted sums over frequency. Only in the symmetric case; else ignored.
     gres_factor : (S or 1, n_freq) complex or None
         Factor r of the damped residual, ``A_c = -omega^2 (... + r G_res)`` (None: r = 1).
     stop_after : int
@@ -383,7 +394,8 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     -------
     h_force, h_accel, a0 : (S, n_freq, p, n_src) complex (None in PSD mode)
     h_modal : (S, n_freq, n_unit_modes, n_src) complex (modal-mass absolute acceleration per source)
-    psd : (S, n_freq, n_channels) or None (PSD mode only)
+    psd : (S, n_freq, n_channels) or None (PSD mode only), times ``psd_request.sample_scale``
+    mean_square : (S, n_channels) or None (PSD mode with ``psd_request.weights`` only)
 
     Raises
     ------
@@ -415,13 +427,18 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     out = Outputs(*(np.empty(shape_h + (k, n_src), complex) for k in (p, p, p, m_tot)))
     if psd_mode:
         col_scale = np.ascontiguousarray(psd_request.col_scale, float)
+        n_ch = col_scale.shape[0]
+        s_scale, wts = psd_request.sample_scale, psd_request.weights
         pso = PsdOutputs(True, np.ascontiguousarray(psd_request.input_psd, float),
                          np.ascontiguousarray(psd_request.cols, np.int64),
                          np.ascontiguousarray(psd_request.cols_modal, np.int64), col_scale,
-                         np.empty((S, nf, col_scale.shape[0])))  # every column written (0 if not requested)
+                         np.empty((S, nf, n_ch)),  # every column written (0 if not requested)
+                         np.zeros(0) if s_scale is None else np.ascontiguousarray(np.asarray(s_scale, float).reshape(S)),
+                         np.zeros(0) if wts is None else np.ascontiguousarray(wts, float),
+                         np.zeros((1, 1)) if wts is None else np.empty((S, n_ch)))
     else:
         pso = PsdOutputs(False, np.zeros((1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
-                         np.zeros((1, 1, 1)))
+                         np.zeros((1, 1, 1)), np.zeros(0), np.zeros(0), np.zeros((1, 1)))
     status = np.array([-1, -1], dtype=np.int64)
     iu, ju = _triu(p)
     pp_tri = pp[..., iu, ju]  # (S|1, n, n_tri)
@@ -469,6 +486,10 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                 for mm in range(m_tot):
                     if cols_modal[mm] >= 0:
                         psd[s, fi, cols_modal[mm]] = np.sum(o_hm[:, mm] * w, axis=-1) * col_scale[cols_modal[mm]]
+                if pso.sample_scale.shape[0]:
+                    psd[s, fi] *= pso.sample_scale[s]
+                if pso.weights.shape[0]:  # the sample's mean squares again, as the kernel adds them
+                    pso.mean_square[s] = np.sum(psd[s] * pso.weights[:, None], axis=0)
             else:
                 for x, o in zip(out, sub_out):
                     x[s, fi] = o[0]
@@ -479,8 +500,8 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
             f"singular interface matrix (I + M~ A_c) at sample {int(status[0])}, frequency index {int(status[1])}"
         )
     if psd_mode:
-        return None, None, None, None, pso.psd
-    return (*out, None)
+        return None, None, None, None, pso.psd, (pso.mean_square if pso.weights.shape[0] else None)
+    return (*out, None, None)
 
 
 @numba.njit(cache=True, fastmath=False, boundscheck=False, error_model="numpy")
@@ -578,7 +599,10 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     channel-by-frequency block buffer so that the stores are contiguous) instead of the
     transfer functions into ``out``: |H_U|^2 = |H_F|^2 / |M~|^2 and the unit modes'
     |T_n H_U|^2 = |T_n|^2 |H_U|^2; the free accelerations' are taken before the elimination
-    overwrites A0.
+    overwrites A0. ``psd_req.sample_scale`` (S,) multiplies each sample's PSDs after the column
+    scale; with ``psd_req.weights`` (F,) the mean squares ``sum_f psd[s, f, c] w[f]`` are added
+    while the PSDs are stored, in frequency order, one product and one sum per term (no FMA:
+    fastmath is off), which is numpy's ``np.sum(psd * w[:, None], axis=-2)`` bit for bit.
 
     ``stop_after`` (0-6) ends each sample's work after that stage (0 nothing, 1 receptances,
     2 modal sums, 3 free acceleration (the right-hand side, and its outputs), 4 unit apparent
@@ -588,7 +612,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     omega, wn2, dc1, dc0, pq, _gres, grf_re, grf_im, rr = car
     _bdof, _bptr, mptr, dof_block, uwn2, uc1, ul, _ulhat, umb = units
     hf_out, hu_out, a0_out, hm_out = out
-    psd_mode, s_in, cols, cols_modal, col_scale, psd_out = psd_req
+    psd_mode, s_in, cols, cols_modal, col_scale, psd_out, s_scale, wts, ms_out = psd_req
+    scaled = s_scale.shape[0] > 0
+    want_ms = wts.shape[0] > 0
     damped = grf_re.shape[1] > 0
     n_s, n_m = wn2.shape
     n_h = pq.shape[2]  # n_m, or n_m + 1 with the residual's column
@@ -643,6 +669,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     acc = np.empty(nb)
     n_ch = psd_out.shape[2]
     ob = np.zeros((n_ch if psd_mode else 1, nb))  # a block of PSD columns; unrequested ones stay 0
+    msb = np.zeros(n_ch if psd_mode else 1)  # the mean squares of one sample, added in frequency order
     sin_t = np.zeros((n_src, nb * n_blk))  # source PSDs, frequency contiguous, 0 past n_f
     for j in range(n_src):
         for fi in range(n_f):
@@ -652,6 +679,8 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
             continue
         sp = s if pq.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
+        for c in range(msb.shape[0]):
+            msb[c] = 0.0
         for n in range(n_m):  # Eq. (13) receptances times w^2, per block [Re | Im]
             a = wn2[s, n]
             b1 = dc1[s, n]
@@ -861,9 +890,24 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                                 o = ob[cm]
                                 for q in range(nb):
                                     o[q] = ((tn[q] * tn[q] + tn[nb + q] * tn[nb + q]) * (acc[q] * mv[q])) * sc
+                if scaled:  # the sample's factor, after the column's (as psd * scale after the solve)
+                    sc = s_scale[s]
+                    for c in range(n_ch):
+                        o = ob[c]
+                        for q in range(nb):
+                            o[q] *= sc
                 for q in range(m):  # the block's rows of the (frequency, channel) output
                     for c in range(n_ch):
                         psd_out[s, f0 + q, c] = ob[c, q]
+                if want_ms:  # the weighted sums in frequency order, from the rows just stored (in L1)
+                    for q in range(m):
+                        wq = wts[f0 + q]
+                        row = psd_out[s, f0 + q]
+                        for c in range(n_ch):  # contiguous: vectorized over the channels
+                            msb[c] += row[c] * wq
+                    if fb == n_blk - 1:
+                        for c in range(n_ch):
+                            ms_out[s, c] = msb[c]
                 continue
             # complex transfer functions
             for i in range(p):

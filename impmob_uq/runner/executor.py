@@ -39,7 +39,7 @@ from ..progress import Progress
 from ..solver import Channels, check_frequency_grid, solve
 from ..uq.apply import apply_samples
 from .preflight import BACKENDS, check_backend, check_resources, estimate_run
-from .reduction import FunctionContext, RunContext, reduce_psd
+from .reduction import FunctionContext, RunContext, reduce_psd, spectral_weights
 from .store import ChunkResult, ChunkStore
 
 __all__ = ["RunResult", "run_design", "evaluate_chunk", "BACKENDS", "DASK_START_TIMEOUT_S"]
@@ -52,10 +52,14 @@ DASK_CONNECT_TIMEOUT_S = 10.0
 
 # ----------------------------------------------------------------------------- evaluation
 def _solve_rows(ctx: RunContext, values: np.ndarray):
+    """(psd, mean squares) of the sample rows: the solver applies the PSD scale and adds the
+    trapezoid sums while it writes the PSDs (the numbers of ``psd * scale`` and of reduce_psd's sums)."""
     batch, scale = apply_samples(ctx.system, ctx.bindings, values)
+    w = spectral_weights(np.asarray(ctx.f_hz, float), ctx.reduction.band_edges_hz)[0]
     r = solve(batch, ctx.f_hz, include_free=ctx.reduction.include_free,
-              include_modal=ctx.reduction.include_modal, check_truncation=False)
-    return r.psd * scale[:, None, None]
+              include_modal=ctx.reduction.include_modal, check_truncation=False, psd_scale=scale,
+              mean_square_weights=w)
+    return r.psd, r.mean_square
 
 
 def evaluate_chunk(ctx: RunContext, index: int, start: int, values: np.ndarray, fail_fast: bool = False) -> ChunkResult:
@@ -67,8 +71,9 @@ def evaluate_chunk(ctx: RunContext, index: int, start: int, values: np.ndarray, 
     if isinstance(ctx, FunctionContext):
         out = np.asarray(ctx.function(values), dtype=float).reshape(n, -1)
         return ChunkResult(index, start, out, None, None, [], time.perf_counter() - t0)
+    ms = None
     try:
-        psd = _solve_rows(ctx, values)
+        psd, ms = _solve_rows(ctx, values)
     except ImpmobError:
         if fail_fast:
             raise
@@ -77,10 +82,10 @@ def evaluate_chunk(ctx: RunContext, index: int, start: int, values: np.ndarray, 
         psd = np.full((n, len(ctx.f_hz), len(ctx.channels.names)), np.nan)
         for i in range(n):
             try:
-                psd[i] = _solve_rows(ctx, values[i:i + 1])[0]
+                psd[i] = _solve_rows(ctx, values[i:i + 1])[0][0]
             except ImpmobError as exc:
                 failures.append((start + i, str(exc)))
-    rms, band, kept = reduce_psd(ctx, psd)
+    rms, band, kept = reduce_psd(ctx, psd, ms)
     return ChunkResult(index, start, rms, band, kept, failures, time.perf_counter() - t0)
 
 

@@ -153,8 +153,11 @@ def spectral_weights(f, edges):
     return w
 
 
-def reduce_psd(ctx, psd: np.ndarray):
+def reduce_psd(ctx, psd: np.ndarray, mean_square: np.ndarray | None = None):
     """Reduce PSDs ``(n, n_freq, n_channels)`` of one chunk to ``(rms, band_ms, kept_psd)``.
+
+    ``mean_square`` (n, n_channels): the trapezoid sums ``np.sum(psd * w_rms[:, None], axis=-2)``
+    when the solver already added them (``solve(..., mean_square_weights=w_rms)``, the same bits).
 
     rms ``(n, n_channels)`` float64 [unit]; band mean squares ``(n, n_bands, n_band_channels)``
     float32 [unit^2] or None; the kept PSDs ``(n, n_freq, n_psd_channels)`` float32 or None.
@@ -167,7 +170,7 @@ def reduce_psd(ctx, psd: np.ndarray):
     # reductions along the frequency axis with numpy's sequential (not BLAS) summation, so that a
     # sample's numbers never depend on the other samples of its chunk
     peak = getattr(red, "quadrature", "trapezoid") == "peak"
-    ms = np.sum(psd * w_rms[:, None], axis=-2)
+    ms = np.sum(psd * w_rms[:, None], axis=-2) if mean_square is None else mean_square
     if peak:
         ms = corrected_mean_square(ms, peak_corrections(ctx.f_hz, psd, axis=-2)[0])
     rms = np.sqrt(ms)

@@ -109,9 +109,9 @@ def evaluate_rows(ctx, task, index: int, start: int, outputs, batch_size: int, f
         rms = band = None
         if not isinstance(ctx, FunctionContext):
             try:
-                psd = _solve_rows(ctx, v)
+                psd, ms = _solve_rows(ctx, v)
                 t2 = time.perf_counter()
-                rms, band, _ = reduce_psd(ctx, psd)
+                rms, band, _ = reduce_psd(ctx, psd, ms)
                 t_solve += t2 - t1
                 t_reduce += time.perf_counter() - t2
             except ImpmobError:
