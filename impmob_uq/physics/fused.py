@@ -17,9 +17,9 @@ Two kernels: ``_kernel`` (general block-diagonal M~, LU with partial pivoting pe
 equivalent complex-symmetric ``(M~^-1 + A_c) H_F = A0`` by elimination vectorized over blocks of
 frequencies, redoing any frequency with a weak pivot by ``_kernel``, and can write the output
 auto-PSDs (Eqs. 29-30) directly. The modal sums over all frequencies of one sample are one BLAS
-product (numba's ``np.dot``); in ``_kernel_sym`` the receptances carry omega^2 and G_res is one
-more column of it, so that the product is -A_c and omega^2 sum h Q as they are, and the
-elimination works in place on its rows.
+product (numba's ``np.dot``; in ``_kernel_sym`` one per block of frequencies); there the
+receptances carry omega^2 and G_res is one more column of it, so that the product is -A_c and
+omega^2 sum h Q as they are, and the elimination works in place on its rows.
 
 The kernels take named bundles of arrays (:class:`CarrierArrays`, :class:`UnitArrays`,
 :class:`Outputs`, :class:`PsdOutputs`), unpacked at the top into the short names of the formulas.
@@ -583,11 +583,13 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     (``error_model="numpy"``: no Python zero-division branch in the divisions).
 
     The receptances (Eq. 13) carry the factor omega^2 (``w^2 h_n``), laid out per frequency
-    block like the rows above (the last block compact, [Re | Im] of its m frequencies; its
-    part of the BLAS product is copied into ``tail``, padded with zeros to NB frequencies so that every block
-    loop has the constant length NB, which LLVM vectorizes best), and ``car.modal`` (S|1, K, n or n + 1) may
+    block like the rows above, each block's (n_h, 2 NB) contiguous (the last block padded with
+    zeros past its m frequencies, so that every block loop has the constant length NB, which LLVM
+    vectorizes best), and ``car.modal`` (S|1, K, n or n + 1) may
     end with the column of the residual G_res (upper triangle; zeros on the Q rows), whose
-    receptance row is ``w^2 r``. The one BLAS product then gives, per frequency,
+    receptance row is ``w^2 r``. One BLAS product per block (K x 2 NB, 90 kB for the MetOp
+    case: it stays in cache for the stages that follow; one product over all frequencies of a
+    sample, 0.85 MB, was 0.01-0.03 ms per sample slower) then gives, per frequency,
     ``B = -A_c = w^2 (sum_n h_n phi_n phi_n^T + r G_res)`` (upper triangle) and
     ``w^2 sum_n h_n Q_n``, and everything else is done in place on its rows, with no copy: the
     right-hand side ``A0 = R + w^2 sum h Q`` (Eqs. 21-22), then ``(B - M~^-1) y = A0``, so
@@ -638,27 +640,16 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                 want_modal = True
     nb = FREQ_BLOCK
     n_blk = (n_f + nb - 1) // nb
-    m_last = n_f - nb * (n_blk - 1)  # frequencies in the last block, 1 to nb
     wo = np.zeros((n_blk, 2 * nb))  # per block: w^2 at [0, m), w at [nb, nb + m); 0 past m
     for fb in range(n_blk):
         f0 = fb * nb
         for q in range(min(nb, n_f - f0)):
             wo[fb, q] = omega[f0 + q] * omega[f0 + q]
             wo[fb, nb + q] = omega[f0 + q]
-    # receptances: the full blocks [Re (nb) | Im (nb)], then the last one compact [Re | Im (m_last)]
-    cl = 2 * nb * (n_blk - 1)
-    hh = np.empty((n_h, cl + 2 * m_last))
-    if n_h > n_m and not damped:  # the residual's row: w^2 r with r = 1
-        for fb in range(n_blk):
-            m = min(nb, n_f - fb * nb)
-            off = nb if fb < n_blk - 1 else m
-            h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * off]
-            for q in range(m):
-                h[q] = wo[fb, q]
-                h[off + q] = 0.0
-    mod = np.empty((pq.shape[1], hh.shape[1]))  # the BLAS product, written in place each sample
-    # the last block padded to nb frequencies (0 past m_last): every block loop runs over nb
-    tail = np.zeros((pq.shape[1], 2 * nb))
+    # one block's receptances (n_h, 2 NB) [Re | Im]; the last block padded with zeros past its m
+    # frequencies (w = 0 there), so that every block loop runs over NB
+    hh = np.zeros((n_h, 2 * nb))
+    mod = np.empty((pq.shape[1], 2 * nb))  # one block's BLAS product, written in place block by block
     mc = np.empty((p, 2 * nb))  # unit apparent masses M~_i
     minv = np.empty((p, nb))  # 1 / |M~_i|^2
     pc = np.empty((p, 2 * nb))  # 1 / pivot
@@ -681,63 +672,47 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
         sr = s if grf_re.shape[0] > 1 else 0
         for c in range(msb.shape[0]):
             msb[c] = 0.0
-        for n in range(n_m):  # Eq. (13) receptances times w^2, per block [Re | Im]
-            a = wn2[s, n]
-            b1 = dc1[s, n]
-            b0 = dc0[s, n]
-            for fb in range(n_blk):
-                m = min(nb, n_f - fb * nb)
-                w = wo[fb]
-                if fb < n_blk - 1:
-                    h = hh[n, 2 * nb * fb:2 * nb * fb + 2 * nb]
-                    for q in range(nb):
-                        w2 = w[q]
-                        dr = a - w2
-                        di = b1 * w[nb + q] + b0
-                        inv = w2 / (dr * dr + di * di)
-                        h[q] = dr * inv
-                        h[nb + q] = -di * inv
-                else:
-                    h = hh[n, cl:cl + 2 * m]
-                    for q in range(m):
-                        w2 = w[q]
-                        dr = a - w2
-                        di = b1 * w[nb + q] + b0
-                        inv = w2 / (dr * dr + di * di)
-                        h[q] = dr * inv
-                        h[m + q] = -di * inv
-        if n_h > n_m and damped:  # the damped residual's row w^2 r
-            for fb in range(n_blk):
-                f0 = fb * nb
-                m = min(nb, n_f - f0)
-                off = nb if fb < n_blk - 1 else m
-                h = hh[n_m, 2 * nb * fb:2 * nb * fb + 2 * off]
-                w = wo[fb]
-                g_r = grf_re[sr, f0:f0 + m]
-                g_i = grf_im[sr, f0:f0 + m]
-                for q in range(m):
-                    h[q] = w[q] * g_r[q]
-                    h[off + q] = w[q] * g_i[q]
-        if stop_after == 1:
-            continue
-        # (n_tri + p n_src, n_col): rows B = -A_c (upper triangle), then w^2 sum_n h_n Q_n
-        np.dot(pq[sp], hh, mod)
-        for t in range(tail.shape[0]):
-            for q in range(m_last):
-                tail[t, q] = mod[t, cl + q]
-                tail[t, nb + q] = mod[t, cl + m_last + q]
-            for q in range(m_last, nb):  # the padding (rewritten: the elimination leaves junk)
-                tail[t, q] = 0.0
-                tail[t, nb + q] = 0.0
-        if stop_after == 2:
-            continue
         for fb in range(n_blk):
             f0 = fb * nb
             m = min(nb, n_f - f0)
-            src = mod if fb < n_blk - 1 else tail
-            c0 = 2 * nb * fb if fb < n_blk - 1 else 0
-            c1 = c0 + 2 * nb
             w = wo[fb]
+            for n in range(n_m):  # Eq. (13) receptances times w^2, [Re | Im] (0 past n_f: w = 0)
+                a = wn2[s, n]
+                b1 = dc1[s, n]
+                b0 = dc0[s, n]
+                h = hh[n]
+                for q in range(nb):
+                    w2 = w[q]
+                    dr = a - w2
+                    di = b1 * w[nb + q] + b0
+                    inv = w2 / (dr * dr + di * di)
+                    h[q] = dr * inv
+                    h[nb + q] = -di * inv
+            if n_h > n_m:  # the residual's row w^2 r (r = 1 undamped; 0 past n_f)
+                h = hh[n_m]
+                if damped:
+                    g_r = grf_re[sr, f0:f0 + m]
+                    g_i = grf_im[sr, f0:f0 + m]
+                    for q in range(m):
+                        h[q] = w[q] * g_r[q]
+                        h[nb + q] = w[q] * g_i[q]
+                    for q in range(m, nb):
+                        h[q] = 0.0
+                        h[nb + q] = 0.0
+                else:
+                    for q in range(nb):
+                        h[q] = w[q]
+                        h[nb + q] = 0.0
+            if stop_after == 1:
+                continue
+            # the block's (n_tri + p n_src, 2 NB) BLAS product: rows B = -A_c (upper triangle), then
+            # w^2 sum_n h_n Q_n; it stays in cache for the stages below, which work on it in place
+            np.dot(pq[sp], hh, mod)
+            if stop_after == 2:
+                continue
+            src = mod
+            c0 = 0
+            c1 = 2 * nb
             # free acceleration A0 = R + w^2 sum_n h_n Q_n (Eqs. 21-22), in place: the right-hand side
             for r in range(p * n_src):
                 r0 = rr[r // n_src, r % n_src]
