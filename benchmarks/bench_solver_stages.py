@@ -1,12 +1,13 @@
 """Where the time of one sample goes: the stage split of the fused kernel (issue 15 item 1).
 
-The MetOp-size case of bench_solver.py (1 + 21 carrier modes, 8 units / 13 modes, 1200
-frequencies, 16 outputs: interface acceleration and force of each unit, PSD and rms), 64
-samples per call, one BLAS thread. The symmetric kernel (frequency blocks of
+The MetOp-size case of bench_solver.py (the rigid base motion R and 21 carrier modes, 8 units /
+13 modes, 1200 frequencies, 16 outputs: interface acceleration and force of each unit, PSD and
+rms), 64 samples per call, one BLAS thread. The symmetric kernel (frequency blocks of
 ``fused.FREQ_BLOCK``, each quantity a row [Re | Im] of the block, vectorized over it; the
-receptances carry omega^2 and G_res is one more column of the BLAS product, which then holds
--A_c and A0 - R, so that there is no separate accelerance stage; the elimination works in
-place on the product's rows) is run to the end of
+receptances carry omega^2 and G_res is one more column of the block's BLAS product (22 columns:
+R is no column of it but a constant added to the A0 rows), which then holds -A_c and A0 - R, so
+that there is no separate accelerance stage; the elimination works in place on the product's
+rows; every stage from the receptances on runs block by block) is run to the end of
 each stage (``fused_transfer_functions(..., stop_after=k)``; stage 0 is the Python argument
 packing and the compiled call alone), min of repeats, interleaved so that the load of a shared
 machine hits every stage alike; the difference between consecutive stops is the stage's cost.
@@ -39,7 +40,7 @@ from impmob_uq.paper_data import metop_like_system
 from impmob_uq.physics.spectral import trapezoid_weights
 
 STAGES = ((0, "setup: argument packing, compiled call"), (1, "carrier receptances x omega^2 (Eq. 13)"),
-          (2, "modal sums and G_res: A_c, A0 - R, one BLAS product"),
+          (2, "modal sums and G_res: A_c, A0 - R, BLAS per block"),
           (3, "free acceleration A0 = R + ... (Eqs. 21-22)"), (4, "unit apparent masses (Eq. 16)"),
           (5, "symmetric elimination (Eq. 25)"), (6, "back substitution"), (99, "PSD outputs (Eqs. 29-30)"))
 
