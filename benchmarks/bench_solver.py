@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from impmob_uq.paper_data import metop_like_system  # noqa: E402
 from impmob_uq.physics.impedance import apparent_mass  # noqa: E402
 from impmob_uq.physics.mobility import free_interface_acceleration, interface_accelerance, modal_receptance  # noqa: E402
+from impmob_uq.physics.spectral import trapezoid_weights  # noqa: E402
 from impmob_uq.solver import solve  # noqa: E402
 from impmob_uq.units import G0  # noqa: E402
 
@@ -49,8 +50,11 @@ def sample(system, s):
 
 
 def ours(system, f, compiled=None):
-    r = solve(system, f, include_free=False, include_modal=False, check_truncation=False, use_compiled=compiled)
-    return r.psd, r.grms()
+    """PSDs and rms as the runner takes them: the kernel adds the trapezoid sums while it stores the
+    PSDs (``mean_square_weights``; the bits of ``CoupledResponse.grms()``, one pass fewer)."""
+    r = solve(system, f, include_free=False, include_modal=False, check_truncation=False, use_compiled=compiled,
+              mean_square_weights=trapezoid_weights(f))
+    return r.psd, np.sqrt(r.mean_square)
 
 
 def _pieces(system, f):
@@ -118,6 +122,12 @@ def lmfbs(system, f):
     return psd, np.sqrt(np.trapezoid(psd, f, axis=0))
 
 
+def _grms(f, psd):
+    from impmob_uq.solver import _trapezoid_rms
+
+    return _trapezoid_rms(f, psd)
+
+
 WALL = {}
 
 
@@ -140,7 +150,8 @@ def main(n_samples=64, n_loop=4):
     system = metop_like_system()
     f = np.geomspace(20.0, 2000.0, 1200)  # log-spaced analysis grid [Hz]
     sb = batched_system(system, n_samples)
-    ours(batched_system(system, 2), f)  # JIT warm-up
+    psd_w, rms_w = ours(batched_system(system, 2), f)  # JIT warm-up
+    assert np.array_equal(rms_w, _grms(f, psd_w))  # the runner's sums are CoupledResponse.grms()'s bits
     t_ours, (psd_b, rms_b) = timeit(lambda: ours(sb, f), repeat=5, key="ours")
     from impmob_uq.solver import HAVE_FUSED as linalg_numba
 
