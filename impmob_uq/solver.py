@@ -557,9 +557,12 @@ def _modal_residual(system, g_res, solve_space):
     return (None, None) if u is None else (u, s)
 
 
-def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None, stop_after=None):
-    """The same quantities from the fused numba kernel (:mod:`impmob_uq.physics.fused`)."""
-    lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in units])
+def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None, stop_after=None,
+                       lead=None):
+    """The same quantities from the fused numba kernel (:mod:`impmob_uq.physics.fused`); ``lead``:
+    the batch shape of the carrier and units broadcast (computed when not given)."""
+    if lead is None:
+        lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in units])
     S = int(np.prod(lead)) if lead else 1
     n, p = car.n_modes, car.n_dof
 
@@ -663,14 +666,13 @@ def solve(
                                                        residual=residual)
     elif use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
         request = None
-        in_kernel = scale is None  # the kernel applies the sample scale of a batch of its shape only
+        lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units])
+        in_kernel = scale is None or scale.shape == lead  # the kernel scales a batch of its own shape only
         if not keep_transfer and (exc.coherence is None or len(exc.sources) == 1):
-            if not in_kernel:
-                in_kernel = scale.shape == np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units])
             request = PsdRequest(s_in, *structure.psd_columns(system, idx, include_modal, include_free),
                                  sample_scale=scale if in_kernel else None, weights=wts if in_kernel else None)
         h_force, h_accel, a0, h_modal, psd, ms = _compiled_transfer(omega, car, exc, g_res, g_res_factor,
-                                                                    system.units, idx, request)
+                                                                    system.units, idx, request, lead=lead)
         if psd is not None:  # the kernel wrote the PSDs (Eqs. 29-30) into the channel columns
             out = CoupledResponse(f_hz=f, psd=psd, channels=channels, mean_square=ms)
             return out if in_kernel else _scaled(out, scale, wts)
