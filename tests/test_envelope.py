@@ -1,6 +1,7 @@
 """Breakpoint envelopes: feasibility, limits, exact rms, reproduction of specs, excess on peaks."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -73,7 +74,10 @@ def test_peaky_response_envelope_feasible_within_limits_and_exact(peaky_envelope
     # excess: the envelope sampled on the grid against the statistic, by the same rule
     on_grid = math.sqrt(np.trapezoid(spec.asd_at(F_GRID), F_GRID))
     assert report.excess_grms_ratio == pytest.approx(on_grid / report.statistic_grms - 1, rel=1e-12)
-    assert report.lift_db < 1e-6  # the convex solve was already feasible up to round-off
+    # the convex solve was feasible up to the search's rounding of the grid: a grid frequency moves
+    # by <= 2**-21 relative (6.9e-7 oct, 1.7e-5 dB on a 25 dB/oct slope), the statistic by
+    # <= 2**-21 (2.1e-6 dB); measured 9.3e-6 dB (1e-6 bound when only the statistic was rounded)
+    assert report.lift_db < 2e-5
 
 
 def test_peaky_response_excess_is_modest(peaky_envelope):
@@ -203,6 +207,52 @@ def test_envelope_is_bit_identical_under_last_bit_noise(make, smoothing):
         np.testing.assert_array_equal(spec.asd, base.asd)
         assert report.envelope_grms == base_report.envelope_grms
         assert np.all(spec.asd_at(F_GRID) >= noisy)  # on or above its own input, exactly
+
+
+_MOVED = Path(__file__).parent / "data" / "envelope" / "bus_bdf_x_moved.csv"
+
+
+def _moved_case(column):
+    """Grid and statistic of a bus_bdf x envelope that moved when a kernel change moved every
+    transfer function by ~1e-13 (tests/data/envelope/README.md)."""
+    data = np.loadtxt(_MOVED, delimiter=",", skiprows=1)
+    return data[:, 0], data[:, column]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("column", [1, 2], ids=["XPDR_force_P95_50", "OBC_bare_carrier_nominal"])
+def test_bus_bdf_envelopes_are_bit_identical_under_noise_of_grid_and_statistic(column):
+    # results/bus_bdf/x after a kernel change that moved every transfer function by ~1e-13: the
+    # XPDR force limit 1813.09 -> 1814.1 N rms (6 -> 5 breakpoints), OBC blanket +3 dB
+    # 23.2658 -> 23.267 grms, while every statistic was unchanged at written precision. Cause:
+    # the adaptive grid moved in its last bits, and the search saw the grid unrounded; and the
+    # bounded (Brent) search's answer follows its comparisons, which round-off anywhere decides
+    # (the same input gave another envelope in another process for 15 of bus_bdf's 72). Before
+    # the fix 4 and 10 of these 2 x 20 runs changed the spec (rms by up to 8.6e-4), and so did
+    # two BLAS threads for OBC (measured). Now
+    # the grid is rounded like the statistic and a refined breakpoint is a lattice point chosen
+    # with a tolerance far above round-off: 1e-12 relative noise on both must not change a bit
+    # (a value crosses a 20-bit rounding step with probability ~6e-7 at this noise).
+    from threadpoolctl import threadpool_limits
+
+    f, stat = _moved_case(column)
+    options = EnvelopeOptions(smoothing_octave=1 / 6)  # the study's [levels] settings
+    with threadpool_limits(1):
+        base, _ = envelope_spec(f, stat, options)
+    with threadpool_limits(2):  # another BLAS rounding of the solver's sums: the same envelope
+        spec, _ = envelope_spec(f, stat, options)
+    np.testing.assert_array_equal(spec.frequency_hz, base.frequency_hz)
+    np.testing.assert_array_equal(spec.asd, base.asd)
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        noisy_f = f * (1.0 + 1e-12 * rng.standard_normal(f.size))
+        noisy_f[0], noisy_f[-1] = f[0], f[-1]  # the analysis range is exact by construction
+        noisy = stat * (1.0 + 1e-12 * rng.standard_normal(f.size))
+        with threadpool_limits(1):
+            spec, _ = envelope_spec(noisy_f, noisy, options)
+        np.testing.assert_array_equal(spec.frequency_hz, base.frequency_hz)
+        np.testing.assert_array_equal(spec.asd, base.asd)
+        assert np.all(spec.asd_at(noisy_f) >= max_hold_smooth(noisy_f, noisy, 1 / 6))
 
 
 @pytest.mark.parametrize("make", [_three_mode_response, _peaky_response, lambda: 1e3 * _peaky_response()])

@@ -8,9 +8,10 @@ grid frequency and add as little mean square (area above the statistic) as possi
 Method, in the log domain ``x = log2 f`` [oct], ``y = 10 log10 ASD`` [dB], where a spec is a
 continuous piecewise-linear function:
 
-0. *Rounded input*: the search sees the (smoothed) statistic rounded to ``input_bits``
-   significant bits (exact binary arithmetic), so that inputs differing in their last bits -- the
-   nominal PSD computed with another BLAS -- give the same envelope bit for bit.
+0. *Rounded input*: the search sees the (smoothed) statistic and the grid frequencies rounded to
+   ``input_bits`` significant bits (exact binary arithmetic), so that inputs differing in their
+   last bits -- the nominal PSD computed with another BLAS, an adaptive grid placed by computed
+   peaks -- give the same envelope bit for bit.
 1. *Free-segment dynamic programming* on a decimated log grid of candidate breakpoints: for
    every pair of candidates the cheapest single line above the data (slopes on a 0.5 dB/oct
    lattice within the limits) gives a segment cost; a shortest-path DP picks the best partition
@@ -22,7 +23,13 @@ continuous piecewise-linear function:
    gives a feasible start; SLSQP with the exact area and its analytic gradient finishes it.
 3. *Local refinement* of each interior breakpoint between its neighbours (a bounded scalar
    search, re-solving step 2 for each trial; a move must gain more than round-off), then removal
-   of breakpoints that do not pay for themselves.
+   of breakpoints that do not pay for themselves. A refined breakpoint sits on the lattice
+   ``k 2**-10`` oct: from the search's answer, the lattice points within ``1e-6`` (relative) of
+   the local minimum area tie and the middle of their run is kept. Step 2's levels carry
+   round-off of ~1e-10 (SLSQP's tolerance; the path it takes depends on the last bits of its
+   sums: BLAS threads, memory alignment, the machine) and the bounded search follows it to
+   anywhere within its tolerance; the lattice rule does not (it changes only where a lattice
+   point's area lies within round-off of the tie, ~1e-5 per breakpoint).
 4. *Rounding and exact feasibility*: interior breakpoint frequencies are rounded to
    ``frequency_digits`` significant digits and their levels re-solved; the spec is evaluated on
    the full grid with :meth:`BreakpointSpec.asd_at` and lifted uniformly (in dB) by the largest
@@ -54,6 +61,9 @@ _LN2 = math.log(2.0)
 _SLOPE_MARGIN = 1e-6  # [dB/oct] kept inside the slope limits against solver round-off
 _DROP_TOLERANCE = 1e-3  # a breakpoint is dropped if the mean square grows by less than this
 _TIE = 1e-9  # relative difference of areas below which two choices tie (the first one wins)
+_LATTICE = 2.0**-10  # [oct] refined breakpoints sit on k * _LATTICE (0.07 % in frequency)
+_LATTICE_TIE = 1e-6  # lattice points within this (relative) of the basin's minimum area tie: the lowest wins
+_LATTICE_WALK = 4  # lattice steps towards lower frequency within the tie before bisecting the edge
 
 
 @dataclass(frozen=True)
@@ -110,10 +120,11 @@ class EnvelopeOptions:
     refine : bool
         Refine breakpoint positions (over the grid points) after the dynamic program.
     input_bits : int or None
-        The search sees the (smoothed) statistic rounded to this many significant bits (20 bits:
-        a relative step of 1e-6 to 2e-6), so that last-bit differences of the input (another
-        BLAS, another machine) give the same envelope; the result still lies on or above the
-        statistic itself. ``None`` searches the input as it is. 8 to 52.
+        The search sees the (smoothed) statistic and the grid frequencies rounded to this many
+        significant bits (20 bits: a relative step of 1e-6 to 2e-6), so that last-bit
+        differences of the input (another BLAS, another machine, an adaptive grid) give the
+        same envelope; the result still lies on or above the statistic itself on the grid
+        itself. ``None`` searches the input as it is. 8 to 52.
     frequency_digits : int or None
         Interior breakpoint frequencies are rounded to this many significant decimal digits
         after the search, and the levels re-solved for them; ``None`` keeps them as found. 3 to 15.
@@ -356,13 +367,74 @@ def _dp_breakpoints(x, d, cand, n_segments, smin, smax):
     return cand[np.array(path[::-1])]
 
 
+def _lattice_min(area_at, x0, lo, hi):
+    """The breakpoint position [oct] that the refinement keeps, on the lattice ``k * _LATTICE``.
+
+    From the lattice point nearest ``x0`` (the bounded search's answer), descend to a local
+    minimum of ``area_at`` over the lattice points in ``[lo, hi]``; the points around it whose
+    area is within ``_LATTICE_TIE`` (relative) of that minimum tie, and the middle of their run
+    is kept (its ends found by a few steps, then by bisection where the area is flat, as it is
+    for a breakpoint on a straight stretch of the spec). The choice follows the shape of the
+    area, not its round-off: noise of ~1e-10 in the level solver moves it with probability
+    ~1e-5, where the bounded search's own answer moves by up to its tolerance (2e-3 oct) under
+    any change of the last bits. ``(x, area)``, or None when no lattice point lies in
+    ``[lo, hi]``.
+    """
+    k_lo, k_hi = math.ceil(lo / _LATTICE), math.floor(hi / _LATTICE)
+    if k_lo > k_hi:
+        return None
+    values = {}
+
+    def value(j):
+        if j not in values:
+            values[j] = area_at(j * _LATTICE)
+        return values[j]
+
+    k = min(max(int(round(x0 / _LATTICE)), k_lo), k_hi)
+    while True:
+        moves = [j for j in (k - 1, k + 1) if k_lo <= j <= k_hi]
+        j = min(moves, key=value) if moves else k
+        if not value(j) < value(k):
+            break
+        k = j
+    threshold = value(k) * (1.0 + _LATTICE_TIE)
+
+    def edge(step, bound):
+        """Last lattice point from k towards ``bound`` (step -1 or +1) within the tie."""
+        j = k
+        for _ in range(_LATTICE_WALK):  # a narrow basin: a step or two
+            if j == bound or not value(j + step) <= threshold:
+                return j
+            j += step
+        if value(bound) <= threshold:  # a flat one: bisect its edge
+            return bound
+        outside = bound
+        while abs(outside - j) > 1:
+            mid = (outside + j) // 2
+            if value(mid) <= threshold:
+                j = mid
+            else:
+                outside = mid
+        return j
+
+    left, right = edge(-1, k_lo), edge(+1, k_hi)
+    middle = (left + right) // 2
+    if not value(middle) <= threshold:  # a run with a hump inside (not seen): its lower end
+        middle = left
+    return middle * _LATTICE, value(middle)
+
+
 def _refine(problem, xb, y, area, sweeps=2):
     """Coordinate-wise bounded (Brent) search of each interior breakpoint position [oct] between
-    its neighbours; a move must lower the area by more than ``_TIE`` (relative).
+    its neighbours, settled on the lattice ``k * _LATTICE`` (:func:`_lattice_min`); a move must
+    lower the area by more than ``_TIE`` (relative).
 
-    Deterministic for a given input: the search sees the statistic rounded to ``input_bits``
-    (see :func:`envelope_spec`), so last-bit differences of the statistic do not reach it. (A
-    lattice search, tried instead, was 5-8 % worse in grms on smoothed statistics.)
+    Deterministic for a given input, and insensitive to round-off: the search sees the grid and
+    the statistic rounded to ``input_bits`` (see :func:`envelope_spec`), and the position kept
+    is a lattice point chosen by a rule with a tolerance far above the level solver's round-off
+    (Brent's own answer depends on the path its comparisons take, which the last bits of any
+    sum decide). (A lattice search over the grid points, tried instead of Brent, was 5-8 %
+    worse in grms on smoothed statistics.)
     """
     xb = xb.copy()
     for _sweep in range(sweeps):
@@ -377,8 +449,9 @@ def _refine(problem, xb, y, area, sweeps=2):
                 return problem.solve(xt)[1]
 
             res = minimize_scalar(trial, bounds=(lo + gap, hi - gap), method="bounded", options={"xatol": 2e-3})
-            if res.fun < area * (1.0 - _TIE):
-                xb[k] = res.x
+            kept = _lattice_min(trial, res.x, lo + gap, hi - gap)
+            if kept is not None and kept[1] < area * (1.0 - _TIE):
+                xb[k] = kept[0]
                 y, area = problem.solve(xb)
                 improved = True
         if not improved:
@@ -394,6 +467,20 @@ def _round_bits(values, bits):
     arithmetic, so the result is the same on every machine."""
     mantissa, exponent = np.frexp(values)  # values = mantissa 2**exponent, mantissa in [0.5, 1)
     return np.ldexp(np.rint(np.ldexp(mantissa, bits)), exponent - bits)
+
+
+def _search_grid(f, d, bits):
+    """The grid the search sees, ``x = log2 f`` [oct] with ``f`` rounded to ``bits`` significant
+    bits (as the statistic: an adaptive grid placed by computed peaks differs in its last bits
+    from one run or machine to another), and the data ``d`` [dB] on it; frequencies that round
+    to the same number are merged (their largest level kept)."""
+    x = np.log2(f if bits is None else _round_bits(f, bits))
+    if np.all(np.diff(x) > 0):
+        return x, d
+    merged, where = np.unique(x, return_inverse=True)
+    top = np.full(merged.size, -np.inf)
+    np.maximum.at(top, where, d)
+    return merged, top
 
 
 def _decimal(value, digits, rounding=decimal.ROUND_HALF_EVEN):
@@ -485,10 +572,12 @@ def envelope_spec(f_hz, statistic, envelope: EnvelopeOptions | None = None, *, u
 
     Notes
     -----
-    Reproducibility: the search sees the statistic rounded to ``envelope.input_bits``
-    significant bits, so inputs that differ in their last bits give the bit-identical envelope
-    (unless a value sits within that difference of a rounding step: about 1e-7 per grid point for
-    a relative difference of 1e-13); the breakpoint frequencies and levels found are rounded to
+    Reproducibility: the search sees the statistic and the grid rounded to
+    ``envelope.input_bits`` significant bits, so inputs that differ in their last bits give the
+    bit-identical envelope (unless a value sits within that difference of a rounding step: with
+    20 bits, a relative difference ``delta`` crosses one with probability ``~6e5 delta`` per
+    value, 6e-7 at 1e-12), refined breakpoints are lattice points chosen with a tolerance far
+    above round-off (step 3), and the breakpoint frequencies and levels found are rounded to
     ``frequency_digits`` and ``level_digits`` significant digits. Ties in the dynamic
     program and in the removal of breakpoints go to the lowest index.
     """
@@ -512,9 +601,8 @@ def envelope_spec(f_hz, statistic, envelope: EnvelopeOptions | None = None, *, u
     target = s if opts.smoothing_octave is None else max_hold_smooth(f, s, opts.smoothing_octave)
     # the search sees the target rounded to input_bits bits; feasibility is against the target
     searched = target if opts.input_bits is None else _round_bits(target, opts.input_bits)
-    x = np.log2(f)
     reference_db = 10.0 * np.log10(searched.max())
-    d = 10.0 * np.log10(searched) - reference_db  # normalised so that the peak is 0 dB
+    x, d = _search_grid(f, 10.0 * np.log10(searched) - reference_db, opts.input_bits)  # peak at 0 dB
     problem = _Problem(x, d, smin, smax)
 
     # 1. candidates and dynamic program
