@@ -5,7 +5,8 @@ the study's own statistic (P95/50 ...) of a small Monte Carlo run (``--mc N``, 3
 or, with ``--mc 0``, the nominal coupled interface acceleration PSD; it is enveloped with
 the study's ``[levels]`` settings and with every entry of the trade grid (breakpoint counts x
 slope limits, ``impmob_uq.levels.excess.trade_table``), and the table prints the excess
-[dB grms] of the study's setting and of the best entry side by side, with the wall time.
+[dB grms] of the study's setting (and its excess mean square [%], averaged at the end) and of
+the best entry side by side, with the wall time.
 
 Usage: ``python benchmarks/bench_envelope_excess.py [--studies quick.toml ...] [--mc 64]
 [--breakpoints 4 6 8 12 20 30] [--slopes 12 25 48 100] [--n-jobs 2]``
@@ -49,7 +50,8 @@ def main(argv=None):
     p.add_argument("--n-jobs", type=int, default=1)
     args = p.parse_args(argv)
     paths = [STUDIES / s for s in args.studies] if args.studies else sorted(STUDIES.glob("*.toml"))
-    print(f"{'study':<28} {'unit':<14} {'stat grms':>9} {'default':>22} {'best entry':>30} {'time s':>7}")
+    print(f"{'study':<28} {'unit':<14} {'stat grms':>9} {'default':>23} {'ms %':>8} {'best entry':>31} {'time s':>7}")
+    chosen_ms = []
     for path in paths:
         study = load_study(path)
         if study.kind != "uq":
@@ -72,10 +74,15 @@ def main(argv=None):
                              n_jobs=args.n_jobs)
             dt = time.perf_counter() - t0
             c, b = tr[tr["chosen"]].iloc[0], tr[tr["best"]].iloc[0]
-            default = f"{c['excess_rms_db']:+.2f} dB ({int(c['max_breakpoints'])} bp, +-{c['slope_limit_db_oct']:g})"
-            best = f"{b['excess_rms_db']:+.2f} dB ({int(b['max_breakpoints'])} bp, +-{b['slope_limit_db_oct']:g})"
-            print(f"{path.name:<28} {unit:<14} {c['statistic_rms']:>9.3g} {default:>22} {best:>30} {dt:>7.1f}",
-                  flush=True)
+            default = f"{c['excess_rms_db']:+.3f} dB ({int(c['max_breakpoints'])} bp, +-{c['slope_limit_db_oct']:g})"
+            best = f"{b['excess_rms_db']:+.3f} dB ({int(b['max_breakpoints'])} bp, +-{b['slope_limit_db_oct']:g})"
+            ms = 100.0 * (10.0 ** (c["excess_rms_db"] / 10.0) - 1.0)  # excess mean square of the study's setting
+            chosen_ms.append(ms)
+            print(f"{path.name:<28} {unit:<14} {c['statistic_rms']:>9.3g} {default:>23} {ms:>8.3f} {best:>31} "
+                  f"{dt:>7.1f}", flush=True)
+    if chosen_ms:
+        print(f"mean excess mean square of the study settings over {len(chosen_ms)} envelopes: "
+              f"{np.mean(chosen_ms):.4f} %")
 
 
 if __name__ == "__main__":

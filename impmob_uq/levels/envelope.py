@@ -24,12 +24,13 @@ continuous piecewise-linear function:
 3. *Local refinement* of each interior breakpoint between its neighbours (a bounded scalar
    search, re-solving step 2 for each trial; a move must gain more than round-off), then removal
    of breakpoints that do not pay for themselves. A refined breakpoint sits on the lattice
-   ``k 2**-10`` oct: from the search's answer, the lattice points within ``1e-6`` (relative) of
-   the local minimum area tie and the middle of their run is kept. Step 2's levels carry
-   round-off of ~1e-10 (SLSQP's tolerance; the path it takes depends on the last bits of its
-   sums: BLAS threads, memory alignment, the machine) and the bounded search follows it to
-   anywhere within its tolerance; the lattice rule does not (it changes only where a lattice
-   point's area lies within round-off of the tie, ~1e-5 per breakpoint).
+   ``k 2**-10`` oct or on a grid point: from the search's answer, descend over these candidates
+   to a local minimum of the area; the candidates within ``1e-8`` (relative) of it tie and the
+   middle of their run is kept. The bounded search's own answer follows its comparisons, which
+   the last bits of step 2's sums decide (BLAS threads, memory alignment, the machine: the same
+   input gave another envelope in another process for 15 of bus_bdf's 72), to anywhere within
+   its tolerance; the candidate rule does not: step 2's area carries round-off of <= 3e-11
+   (measured over 270 breakpoint sets), far below the tie.
 4. *Rounding and exact feasibility*: interior breakpoint frequencies are rounded to
    ``frequency_digits`` significant digits and their levels re-solved; the spec is evaluated on
    the full grid with :meth:`BreakpointSpec.asd_at` and lifted uniformly (in dB) by the largest
@@ -62,8 +63,8 @@ _SLOPE_MARGIN = 1e-6  # [dB/oct] kept inside the slope limits against solver rou
 _DROP_TOLERANCE = 1e-3  # a breakpoint is dropped if the mean square grows by less than this
 _TIE = 1e-9  # relative difference of areas below which two choices tie (the first one wins)
 _LATTICE = 2.0**-10  # [oct] refined breakpoints sit on k * _LATTICE (0.07 % in frequency)
-_LATTICE_TIE = 1e-6  # lattice points within this (relative) of the basin's minimum area tie: the lowest wins
-_LATTICE_WALK = 4  # lattice steps towards lower frequency within the tie before bisecting the edge
+_LATTICE_TIE = 1e-8  # candidates within this (relative) of the basin's minimum area tie (level solver round-off: <= 3e-11)
+_LATTICE_WALK = 4  # candidate steps towards each end of the tie before bisecting that end
 
 
 @dataclass(frozen=True)
@@ -367,32 +368,36 @@ def _dp_breakpoints(x, d, cand, n_segments, smin, smax):
     return cand[np.array(path[::-1])]
 
 
-def _lattice_min(area_at, x0, lo, hi):
-    """The breakpoint position [oct] that the refinement keeps, on the lattice ``k * _LATTICE``.
+def _lattice_min(area_at, x0, lo, hi, grid):
+    """The breakpoint position [oct] that the refinement keeps: a lattice point ``k * _LATTICE``
+    or a (searched) grid point ``grid`` in ``[lo, hi]``.
 
-    From the lattice point nearest ``x0`` (the bounded search's answer), descend to a local
-    minimum of ``area_at`` over the lattice points in ``[lo, hi]``; the points around it whose
-    area is within ``_LATTICE_TIE`` (relative) of that minimum tie, and the middle of their run
-    is kept (its ends found by a few steps, then by bisection where the area is flat, as it is
-    for a breakpoint on a straight stretch of the spec). The choice follows the shape of the
-    area, not its round-off: noise of ~1e-10 in the level solver moves it with probability
-    ~1e-5, where the bounded search's own answer moves by up to its tolerance (2e-3 oct) under
-    any change of the last bits. ``(x, area)``, or None when no lattice point lies in
-    ``[lo, hi]``.
+    From the candidate nearest ``x0`` (the bounded search's answer), descend to a local minimum
+    of ``area_at`` over the candidates; those around it whose area is within ``_LATTICE_TIE``
+    (relative) of that minimum tie, and the middle of their run is kept (its ends found by a few
+    steps, then by bisection where the area is flat, as it is for a breakpoint on a straight
+    stretch of the spec). The grid points are candidates because the area often has a kink
+    there (a breakpoint on a peak's vertex). The choice follows the shape of the area, not its
+    round-off (<= 3e-11 in the level solver, measured), where the bounded search's own answer
+    moves by up to its tolerance (2e-3 oct) under any change of the last bits. ``(x, area)``, or None when no candidate lies in ``[lo, hi]``.
     """
-    k_lo, k_hi = math.ceil(lo / _LATTICE), math.floor(hi / _LATTICE)
-    if k_lo > k_hi:
+    lattice = np.arange(math.ceil(lo / _LATTICE), math.floor(hi / _LATTICE) + 1) * _LATTICE
+    cand = np.unique(np.concatenate([lattice, grid[(grid >= lo) & (grid <= hi)]]))
+    if cand.size == 0:
         return None
     values = {}
 
     def value(j):
         if j not in values:
-            values[j] = area_at(j * _LATTICE)
+            values[j] = area_at(float(cand[j]))
         return values[j]
 
-    k = min(max(int(round(x0 / _LATTICE)), k_lo), k_hi)
+    last = cand.size - 1
+    k = int(np.clip(np.searchsorted(cand, x0), 1, max(last, 1))) if cand.size > 1 else 0
+    if k > 0 and x0 - cand[k - 1] <= cand[k] - x0:
+        k -= 1
     while True:
-        moves = [j for j in (k - 1, k + 1) if k_lo <= j <= k_hi]
+        moves = [j for j in (k - 1, k + 1) if 0 <= j <= last]
         j = min(moves, key=value) if moves else k
         if not value(j) < value(k):
             break
@@ -400,7 +405,7 @@ def _lattice_min(area_at, x0, lo, hi):
     threshold = value(k) * (1.0 + _LATTICE_TIE)
 
     def edge(step, bound):
-        """Last lattice point from k towards ``bound`` (step -1 or +1) within the tie."""
+        """Last candidate from k towards ``bound`` (step -1 or +1) within the tie."""
         j = k
         for _ in range(_LATTICE_WALK):  # a narrow basin: a step or two
             if j == bound or not value(j + step) <= threshold:
@@ -417,17 +422,17 @@ def _lattice_min(area_at, x0, lo, hi):
                 outside = mid
         return j
 
-    left, right = edge(-1, k_lo), edge(+1, k_hi)
+    left, right = edge(-1, 0), edge(+1, last)
     middle = (left + right) // 2
     if not value(middle) <= threshold:  # a run with a hump inside (not seen): its lower end
         middle = left
-    return middle * _LATTICE, value(middle)
+    return float(cand[middle]), value(middle)
 
 
 def _refine(problem, xb, y, area, sweeps=2):
     """Coordinate-wise bounded (Brent) search of each interior breakpoint position [oct] between
-    its neighbours, settled on the lattice ``k * _LATTICE`` (:func:`_lattice_min`); a move must
-    lower the area by more than ``_TIE`` (relative).
+    its neighbours, settled on the lattice ``k * _LATTICE`` or a grid point
+    (:func:`_lattice_min`); a move must lower the area by more than ``_TIE`` (relative).
 
     Deterministic for a given input, and insensitive to round-off: the search sees the grid and
     the statistic rounded to ``input_bits`` (see :func:`envelope_spec`), and the position kept
@@ -449,7 +454,7 @@ def _refine(problem, xb, y, area, sweeps=2):
                 return problem.solve(xt)[1]
 
             res = minimize_scalar(trial, bounds=(lo + gap, hi - gap), method="bounded", options={"xatol": 2e-3})
-            kept = _lattice_min(trial, res.x, lo + gap, hi - gap)
+            kept = _lattice_min(trial, res.x, lo + gap, hi - gap, problem.x)
             if kept is not None and kept[1] < area * (1.0 - _TIE):
                 xb[k] = kept[0]
                 y, area = problem.solve(xb)
