@@ -209,6 +209,30 @@ def test_envelope_is_bit_identical_under_last_bit_noise(make, smoothing):
         assert np.all(spec.asd_at(F_GRID) >= noisy)  # on or above its own input, exactly
 
 
+def test_refined_breakpoint_follows_the_shape_of_the_area_not_its_round_off():
+    # The refinement keeps a lattice (2**-10 oct) or grid point chosen from the bounded search's
+    # answer x0, which round-off moves anywhere within the search's 2e-3 oct tolerance; with 1e-11
+    # relative noise on every area value (the level solver's is <= 3e-11) the choice must not move.
+    from impmob_uq.levels.envelope import _lattice_min
+
+    grid = np.array([1.25, 1.3017, 1.7])  # grid points [oct], not on the lattice
+    vertex = lambda x: 1.0 + abs(x - 1.3017)  # a kink at a grid point (a breakpoint on a peak's vertex)
+    flat = lambda x: 1.0 + max(0.0, 1.2 - x, x - 1.6)  # a flat stretch over 1.2..1.6 oct
+    for area, centre, expected in ((vertex, 1.3017, 1.3017), (flat, 1.4, None)):
+        kept = set()
+        for seed in range(20):
+            rng = np.random.default_rng(seed)
+            noisy = lambda x, area=area, rng=rng: area(x) * (1.0 + 1e-11 * rng.standard_normal())
+            spread = 2e-3 if expected else 0.19  # anywhere near the kink / on the flat stretch
+            kept.add(_lattice_min(noisy, centre + rng.uniform(-spread, spread), 1.0, 2.0, grid)[0])
+        assert len(kept) == 1
+        x = kept.pop()
+        if expected:
+            assert x == expected  # the grid point itself, exactly
+        else:  # the middle of the flat run (1.4 oct, to a lattice step)
+            assert abs(x - 1.4) <= 2.0**-10
+
+
 _MOVED = Path(__file__).parent / "data" / "envelope" / "bus_bdf_x_moved.csv"
 
 
