@@ -38,7 +38,7 @@ from __future__ import annotations
 import os
 import threading
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -731,8 +731,6 @@ def _scaled(resp: CoupledResponse, scale, wts) -> CoupledResponse:
     expressions the compiled kernel reproduces)."""
     if scale is None and wts is None:
         return resp
-    from dataclasses import replace
-
     psd, paths = resp.psd, resp.path_psd
     if scale is not None:
         try:
