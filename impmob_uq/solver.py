@@ -783,8 +783,6 @@ ACOUSTIC_BLOCK_BYTES = 64 * 2**20
 
 def _solve_with_acoustic(system, f, *, keep_transfer, include_free, include_modal, check_truncation,
                          use_compiled, keep_paths):
-    from dataclasses import replace
-
     from .model import Excitation
 
     if keep_transfer:
