@@ -85,9 +85,11 @@ def _unit_levels(f, acc, frc, free, modal, nominal, lv_kw, mt_kw):
     """The envelopes of one unit: its levels (Eqs. of levels/qualification) and margins against
     the blanket practice (levels/margins); the costly part of the stage, run per unit.
 
-    BLAS runs on one thread here: the envelope's linear programs and SLSQP steps take a
-    different path with a multi-threaded BLAS (other rounding of the same sums), so without the
-    pin the levels would depend on the machine's core count and on where they are computed."""
+    BLAS runs on one thread here, a safeguard: the envelope's linear programs and SLSQP steps
+    round the same sums differently with a multi-threaded BLAS. The envelope itself no longer
+    follows round-off (:func:`~impmob_uq.levels.envelope.envelope_spec` searches on the inputs
+    rounded to ``input_bits`` and keeps lattice or grid points chosen with a tie far above
+    round-off): with 2 threads 0 of bus_bdf's 72 envelopes changed (15 before that rule)."""
     with threadpool_limits(1), warnings.catch_warnings():
         warnings.simplefilter("ignore", SmallSampleWarning)
         lv = derive_levels(f, acc, nominal_accel_psd=nominal["accel"], samples_force_psd=frc,
