@@ -425,3 +425,23 @@ def modal_carrier(K, M, dofs, r, labels, zeta=0.02, directions=("z",)):
                   static_compliance=G, dof_labels=list(labels), direction_labels=list(directions))
     C = M @ phi @ np.diag(2 * zeta * wn) @ phi.T @ M
     return car, (phi, wn, C)
+
+
+def scattered_metop(n_samples, seed, carrier_spread=0.1, unit_spread=0.15):
+    """The MetOp-like system of :func:`impmob_uq.paper_data.metop_like_system` batched over
+    ``n_samples``: every carrier frequency times U(1 -+ carrier_spread), then every unit frequency
+    times U(1 -+ unit_spread), drawn in that order from ``default_rng(seed)`` (for the kernels'
+    twin tests: the numbers are compared between paths, not against a value)."""
+    from dataclasses import replace
+
+    from impmob_uq.paper_data import metop_like_system
+
+    s = metop_like_system()
+    rng = np.random.default_rng(seed)
+    car = s.carrier
+    car = replace(car, natural_frequency_hz=car.natural_frequency_hz
+                  * rng.uniform(1 - carrier_spread, 1 + carrier_spread, (n_samples, car.n_modes)))
+    units = tuple(replace(u, natural_frequency_hz=u.natural_frequency_hz
+                          * rng.uniform(1 - unit_spread, 1 + unit_spread, (n_samples, u.n_modes)))
+                  for u in s.units)
+    return replace(s, carrier=car, units=units)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from impmob_uq.model import Excitation, Source
-from impmob_uq.paper_data import metop_like_system
 from impmob_uq.solver import solve
+from models import scattered_metop
 
 fused = pytest.importorskip("impmob_uq.physics.fused")
 
@@ -33,15 +33,10 @@ def _rel(a, b, axis):
 def _metop(n_samples=3, two_sources=True, hysteretic=False, seed=7):
     """MetOp-size model, batched (carrier and unit frequencies scattered), with a base source and,
     optionally, an uncorrelated force at the first unit's DOF (two sources: n_src = 2)."""
-    s = metop_like_system()
-    rng = np.random.default_rng(seed)
-    car = s.carrier
-    car = replace(car, natural_frequency_hz=car.natural_frequency_hz * rng.uniform(0.9, 1.1, (n_samples, car.n_modes)))
+    s = scattered_metop(n_samples, seed)
+    car, units, exc = s.carrier, s.units, s.excitation
     if hysteretic:
         car = replace(car, damping_model="hysteretic", damping=2 * car.damping)
-    units = tuple(replace(u, natural_frequency_hz=u.natural_frequency_hz * rng.uniform(0.85, 1.15, (n_samples, u.n_modes)))
-                  for u in s.units)
-    exc = s.excitation
     if two_sources:
         car = replace(car, force_shapes=np.asarray(car.mode_shapes)[:, :1], force_labels=["F"])
         exc = Excitation(tuple(exc.sources) + (Source("force", "F", Flat(3.0)),))

@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 import impmob_uq.solver as sv
-from impmob_uq.paper_data import metop_like_system
 from impmob_uq.solver import solve
+from models import scattered_metop
 
 fused = pytest.importorskip("impmob_uq.physics.fused")
 
@@ -26,13 +26,7 @@ def _rel(a, b, axis=1):
 
 
 def _batched(n=2, seed=3):
-    s = metop_like_system()
-    rng = np.random.default_rng(seed)
-    car = s.carrier
-    car = replace(car, natural_frequency_hz=car.natural_frequency_hz * rng.uniform(0.9, 1.1, (n, car.n_modes)))
-    units = tuple(replace(u, natural_frequency_hz=u.natural_frequency_hz * rng.uniform(0.85, 1.15, (n, u.n_modes)))
-                  for u in s.units)
-    return replace(s, carrier=car, units=units)
+    return scattered_metop(n, seed)
 
 
 NB = fused.FREQ_BLOCK

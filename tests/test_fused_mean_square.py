@@ -19,6 +19,7 @@ from impmob_uq.model import Excitation, Source
 from impmob_uq.paper_data import metop_like_system
 from impmob_uq.physics.spectral import trapezoid_weights
 from impmob_uq.solver import solve
+from models import scattered_metop
 
 fused = pytest.importorskip("impmob_uq.physics.fused")
 
@@ -33,13 +34,8 @@ class Flat:
 
 
 def _batch(n=4, seed=3, two_sources=False):
-    s = metop_like_system()
-    rng = np.random.default_rng(seed)
-    car = s.carrier
-    car = replace(car, natural_frequency_hz=car.natural_frequency_hz * rng.uniform(0.9, 1.1, (n, car.n_modes)))
-    units = tuple(replace(u, natural_frequency_hz=u.natural_frequency_hz * rng.uniform(0.85, 1.15, (n, u.n_modes)))
-                  for u in s.units)
-    exc = s.excitation
+    s = scattered_metop(n, seed)
+    car, units, exc = s.carrier, s.units, s.excitation
     if two_sources:
         car = replace(car, force_shapes=np.asarray(car.mode_shapes)[:, :1], force_labels=["F"])
         exc = Excitation(tuple(exc.sources) + (Source("force", "F", Flat()),))
