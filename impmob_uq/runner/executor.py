@@ -374,7 +374,12 @@ class _dask_client:
                     # no dashboard, and the scheduler's HTTP server on a free loopback port: with
                     # None it takes :8787 and warns when another cluster holds that port
                     scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-                    silence_logs=logging.ERROR,  # no worker chatter (cancelled tasks on Ctrl-C) on the console
+                    # no worker chatter on the console: cancelled tasks on Ctrl-C, and the ERROR (with a
+                    # traceback) a worker logs when the cluster closes while it sends data to another
+                    # (a worker-to-worker "get data" cut by the teardown, seen 1 CI run in several);
+                    # a failed task still reaches this process as its exception, a lost worker as
+                    # KilledWorker
+                    silence_logs=logging.CRITICAL,
                     death_timeout=DASK_START_TIMEOUT_S,
                     env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
                 self.client = Client(self.cluster, timeout=DASK_START_TIMEOUT_S)
