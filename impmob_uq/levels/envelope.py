@@ -246,6 +246,8 @@ class _Problem:
     def __init__(self, x, d, smin, smax):
         self.x, self.d = x, d
         self.smin, self.smax = smin + _SLOPE_MARGIN, smax - _SLOPE_MARGIN
+        self._hulls = {}  # (lo, hi) grid index range -> indices of its upper hull
+        self._solved = {}  # breakpoints (bytes) -> (levels, area) of solve()
         # reference area of the data (same normalisation as the objective)
         self.reference = float(
             power_law_area(2.0 ** x[:-1], 2.0 ** x[1:], 10.0 ** (d[:-1] / 10), 10.0 ** (d[1:] / 10)).sum()
@@ -270,34 +272,52 @@ class _Problem:
         return grad * _LN10_OVER_10 / self.reference
 
     def constraints(self, xb):
-        """G y >= h: every hull vertex of each segment under its line; slope limits."""
+        """G y >= h: every hull vertex of each segment under its line; slope limits.
+
+        A segment's hull depends only on the grid points it spans, so it is computed once per
+        index range (the refinement moves one breakpoint at a time: the other segments repeat)."""
         x, d = self.x, self.d
-        rows, rhs = [], []
         n_levels = xb.size
+        seg, ts, rhs = [], [], []
         for k in range(n_levels - 1):
-            lo = np.searchsorted(x, xb[k], side="left")
-            hi = np.searchsorted(x, xb[k + 1], side="right")
+            lo = int(np.searchsorted(x, xb[k], side="left"))
+            hi = int(np.searchsorted(x, xb[k + 1], side="right"))
             if hi <= lo:
                 continue
-            xs, ds = x[lo:hi], d[lo:hi]
-            for i in _upper_hull(xs, ds):
-                t = (xs[i] - xb[k]) / (xb[k + 1] - xb[k])
-                row = np.zeros(n_levels)
-                row[k], row[k + 1] = 1.0 - t, t
-                rows.append(row)
-                rhs.append(ds[i])
-        dx = np.diff(xb)
-        for k in range(n_levels - 1):
-            row = np.zeros(n_levels)
-            row[k], row[k + 1] = -1.0 / dx[k], 1.0 / dx[k]
-            rows.append(-row)  # slope <= smax  ->  -slope >= -smax
-            rhs.append(-self.smax)
-            rows.append(row)  # slope >= smin
-            rhs.append(self.smin)
-        return np.array(rows), np.array(rhs)
+            hull = self._hulls.get((lo, hi))
+            if hull is None:
+                hull = self._hulls[(lo, hi)] = lo + np.asarray(_upper_hull(x[lo:hi], d[lo:hi]), dtype=int)
+            seg.append(np.full(hull.size, k))
+            ts.append((x[hull] - xb[k]) / (xb[k + 1] - xb[k]))
+            rhs.append(d[hull])
+        k_hull = np.concatenate(seg) if seg else np.zeros(0, dtype=int)
+        t = np.concatenate(ts) if ts else np.zeros(0)
+        n_hull, n_seg = k_hull.size, n_levels - 1
+        g = np.zeros((n_hull + 2 * n_seg, n_levels))
+        rows = np.arange(n_hull)
+        g[rows, k_hull] = 1.0 - t
+        g[rows, k_hull + 1] = t
+        inv = 1.0 / np.diff(xb)
+        k = np.arange(n_seg)
+        up, down = n_hull + 2 * k, n_hull + 2 * k + 1
+        g[up, k], g[up, k + 1] = inv, -inv  # -slope >= -smax
+        g[down, k], g[down, k + 1] = -inv, inv  # slope >= smin
+        h = np.concatenate(rhs + [np.tile([-self.smax, self.smin], n_seg)])
+        return g, h
 
     def solve(self, xb):
-        """Lowest continuous levels [dB] above the data for breakpoints ``xb`` [oct]; (y, area)."""
+        """Lowest continuous levels [dB] above the data for breakpoints ``xb`` [oct]; (y, area).
+
+        Remembered per breakpoint set: the refinement's second sweep repeats the searches of
+        breakpoints whose neighbours did not move (the same trials), and each kept position
+        was a trial already."""
+        key = np.asarray(xb, dtype=float).tobytes()
+        hit = self._solved.get(key)
+        if hit is None:
+            hit = self._solved[key] = self._solve(xb)
+        return hit[0].copy(), hit[1]
+
+    def _solve(self, xb):
         g, h = self.constraints(xb)
         # linear program: minimum integral of the dB level over log f (trapezoid weights)
         dx = np.diff(xb)
