@@ -90,6 +90,13 @@ def _save(fig, out_path) -> Path:
     return out
 
 
+def _title(ax, text: str) -> None:
+    """The axes title at the default place, fixed (``y = 1``): matplotlib otherwise searches, on
+    every layout pass and draw, for top-side tick labels to clear (these figures have none), which
+    was a tenth to a fifth of a figure's time; the same pixels."""
+    ax.set_title(text, y=1.0)
+
+
 def _legend(ax, **kwargs):
     """Legend outside the axes on the right: it never covers data (constrained layout makes room)."""
     handles, labels = ax.get_legend_handles_labels()
@@ -271,7 +278,7 @@ def plot_psd_bands(results, channel: str, out_path, *, show_specs=True) -> Path 
     _loglog(ax, f)
     _limit_y(ax, drawn + ([s.asd for s, _, _ in specs] if show_specs else []))
     ax.set_ylabel(f"PSD [{_unit_tex(psd_unit)}]")
-    ax.set_title(f"{channel}: percentile bands over the Monte Carlo samples")
+    _title(ax, f"{channel}: percentile bands over the Monte Carlo samples")
     _legend(ax)
     return _save(fig, out_path)
 
@@ -354,7 +361,7 @@ def plot_levels(results, unit: str, out_path) -> Path | None:
     _loglog(ax, f_all)
     _limit_y(ax, drawn)
     ax.set_ylabel(f"Acceleration PSD [{_unit_tex('g^2/Hz')}]")
-    ax.set_title(f"{unit}: statistical vs blanket-factor specs" + (f" ({channel})" if channel else ""))
+    _title(ax, f"{unit}: statistical vs blanket-factor specs" + (f" ({channel})" if channel else ""))
     _legend(ax)
     return _save(fig, out_path)
 
@@ -426,7 +433,7 @@ def plot_rms_histogram(results, channel: str, out_path) -> Path | None:
     ax.set_ylim(0.0, max(1.0, float(np.max(counts))) * 1.08)
     ax.set_xlabel(f"Overall rms [{rms_unit}]")
     ax.set_ylabel("Samples per bin [-]")
-    ax.set_title(f"{channel}: rms over the Monte Carlo samples")
+    _title(ax, f"{channel}: rms over the Monte Carlo samples")
     ax.grid(True, axis="y", alpha=0.4)
     _legend(ax)
     return _save(fig, out_path)
@@ -483,7 +490,7 @@ def plot_sobol_bars(results, channel: str, out_path, *, top=12) -> Path | None:
     lo = float(np.nanmin(np.r_[rows["S1"].to_numpy(float) - (0 if err1 is None else err1), 0.0]))
     ax.set_xlim(min(lo * 1.1, -0.02), max(hi * 1.05, 1.0))
     ax.set_xlabel("Sobol' index [-] (bars: estimate, whiskers: confidence interval)")
-    ax.set_title(f"{channel} rms: Sobol' indices (top {len(rows)} by $S_T$)")
+    _title(ax, f"{channel} rms: Sobol' indices (top {len(rows)} by $S_T$)")
     ax.grid(True, axis="x", alpha=0.4)
     _legend(ax)
     return _save(fig, out_path)
@@ -525,7 +532,7 @@ def plot_sobol_map(results, channel: str, out_path, *, top=12) -> Path | None:
     ax.set_xticks(ticks, [_band_label(b) for b in bands[ticks]], rotation=45, ha="right", fontsize=8)
     ax.set_yticks(np.arange(len(grid)), [str(p) for p in grid.index], fontsize=9)
     ax.set_xlabel("Band centre frequency [Hz]")
-    ax.set_title(f"{channel}: total Sobol' index $S_T$ per frequency band")
+    _title(ax, f"{channel}: total Sobol' index $S_T$ per frequency band")
     fig.colorbar(image, ax=ax, label="$S_T$ [-]")
     return _save(fig, out_path)
 
@@ -570,7 +577,7 @@ def plot_morris(results, output: str, out_path) -> Path | None:
     ax.set_ylim(0.0, top)
     ax.set_xlabel(rf"$\mu^*$, mean absolute elementary effect [{rms_unit}]")
     ax.set_ylabel(rf"$\sigma$, std of the elementary effects [{rms_unit}]")
-    ax.set_title(f"{output} rms: Morris screening")
+    _title(ax, f"{output} rms: Morris screening")
     ax.grid(True, alpha=0.4)
     _legend(ax)
     return _save(fig, out_path)
@@ -621,7 +628,7 @@ def plot_sobol_convergence(results, channel: str, out_path, *, top=6) -> Path | 
     ax.axhline(0.0, color="black", linewidth=0.8)
     ax.set_xlabel("Base sample size N [-]")
     ax.set_ylabel("Total-order index $S_T$ [-] (band: confidence interval)")
-    ax.set_title(f"{channel} rms: convergence of the Sobol' indices")
+    _title(ax, f"{channel} rms: convergence of the Sobol' indices")
     ax.grid(True, alpha=0.4)
     _legend(ax)
     return _save(fig, out_path)
@@ -692,7 +699,7 @@ def plot_executive(results, out_path) -> Path | None:
     ax.set_xlim(0.0, top * 1.18)
     ax.set_yticks(y, [f"{r['unit']} {r['axis']}".strip() for r in rows], fontsize=9)
     ax.set_xlabel("Overall level [grms]")
-    ax.set_title("Test spec against the blanket spec it replaces (label: test vs blanket, dB)")
+    _title(ax, "Test spec against the blanket spec it replaces (label: test vs blanket, dB)")
     ax.grid(True, axis="x", alpha=0.4)
     _legend(ax)
     return _save(fig, out_path)
@@ -751,6 +758,6 @@ def plot_coupled_vs_bare(results, unit: str, out_path) -> Path | None:
     _loglog(ax, np.concatenate(fs))
     _limit_y(ax, drawn)
     ax.set_ylabel(f"Acceleration PSD [{_unit_tex('g^2/Hz')}]")
-    ax.set_title(f"{unit}: coupled interface PSD over the bare-carrier PSD ({coupled.rsplit('/', 1)[-1]})")
+    _title(ax, f"{unit}: coupled interface PSD over the bare-carrier PSD ({coupled.rsplit('/', 1)[-1]})")
     _legend(ax)
     return _save(fig, out_path)

@@ -23,7 +23,7 @@ import numpy as np
 
 from impmob_uq.io.results import as_results
 from impmob_uq.physics.spectral import rms
-from impmob_uq.study.plots import _figure, _fmt, _loglog, _positive, _save
+from impmob_uq.study.plots import _figure, _fmt, _loglog, _positive, _save, _title
 
 __all__ = ["plot_statistic_and_specs", "plot_trade", "plot_load_factors", "FREQUENCY_TICKS_HZ"]
 
@@ -103,7 +103,7 @@ def plot_statistic_and_specs(results, unit: str, out_path) -> Path | None:
     if v.size:
         ax.set_ylim(max(v.min(), v.max() * 1e-8) / 2, v.max() * 3)
     ax.set_ylabel("PSD [g$^2$/Hz]")
-    ax.set_title(f"{unit}: the statistic under the specs built from it")
+    _title(ax, f"{unit}: the statistic under the specs built from it")
     _legend_outside(ax)
     return _save(fig, out_path)
 
@@ -143,7 +143,7 @@ def plot_trade(results, unit: str, out_path) -> Path | None:
     ax.set_ylabel("Excess over the statistic [dB grms]")
     ax.set_ylim(bottom=0)
     ax.grid(True, alpha=0.4)
-    ax.set_title(f"{unit}: excess of the acceptance envelope over the statistic")
+    _title(ax, f"{unit}: excess of the acceptance envelope over the statistic")
     _legend_outside(ax)
     return _save(fig, out_path)
 
@@ -183,6 +183,6 @@ def plot_load_factors(results, out_path) -> Path | None:
     ax.set_yscale("log")
     ax.set_ylabel("Load factor [g]")
     ax.grid(True, axis="y", which="both", alpha=0.3)
-    ax.set_title("Design load factors (black lines: P50-P95 over the samples)")
+    _title(ax, "Design load factors (black lines: P50-P95 over the samples)")
     _legend_outside(ax)
     return _save(fig, out_path)
