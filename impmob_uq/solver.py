@@ -105,6 +105,24 @@ def check_frequency_grid(f_hz) -> np.ndarray:
     return f
 
 
+def check_sample_grids(f_hz, batch_shape=()) -> np.ndarray:
+    """Validate per-sample frequencies (*b, E) [Hz]: at least 2-D, finite, > 0, the leading axes
+    broadcasting with the system's batch shape (each row is one sample's own points, in any order:
+    the solve is pointwise in frequency)."""
+    f = np.asarray(f_hz, dtype=float)
+    if f.ndim < 2 or f.shape[-1] < 1:
+        raise InputError(f"frequency grid: shape {f.shape}; expected per-sample frequencies (*batch, E) with E >= 1")
+    if not np.all(np.isfinite(f)) or np.any(f <= 0):
+        bad = float(f[~np.isfinite(f) | (f <= 0)][0])
+        raise InputError(f"frequency grid: value {bad!r}; expected finite frequencies > 0 Hz")
+    try:
+        np.broadcast_shapes(f.shape[:-1], tuple(batch_shape))
+    except ValueError:
+        raise InputError(f"frequency grid: per-sample shape {f.shape}; expected leading axes that broadcast with "
+                         f"the system's batch shape {tuple(batch_shape)} (one row of frequencies per sample)") from None
+    return f
+
+
 @dataclass(frozen=True)
 class Channels:
     """Metadata of the output channels (one row per column of the PSD array).
@@ -618,6 +636,16 @@ def solve(
     result's arrays then carry the same leading axes. ``use_compiled`` selects the fused numba
     kernel (default: when numba is installed); the numpy path gives the same numbers to 1e-12.
 
+    **Per-sample frequencies**: ``f_hz`` of shape (*b, E), one row of E frequencies per sample of
+    a batched system (leading axes broadcasting with its batch shape; any order within a row), is
+    solved by the numpy path only (``use_compiled`` is ignored; the compiled kernel takes a common
+    grid), with the same arithmetic as a loop of single-sample solves (to 1e-12). It works for
+    every unit and input whose frequency dependence is evaluated pointwise: modal carriers,
+    effective-mass units, measured apparent masses (interpolated at each sample's points),
+    breakpoint-spec and flat inputs. An acoustic source is refused (InputError: its pressure
+    field is tabulated on one grid). ``mean_square_weights`` then has the shape of ``f_hz``;
+    the response's ``f_hz`` is the 2-D array (its ``grms`` needs a common grid).
+
     An acoustic source (a pressure field on ``carrier.surface``) is solved by
     :func:`acoustic_psd` and added to the response to the other sources (uncorrelated load
     paths); ``keep_paths=True`` keeps each path's PSD (``CoupledResponse.path_psd``).
@@ -635,14 +663,23 @@ def solve(
     kernel does both while it stores the PSDs (no pass over them afterwards), bit for bit the
     numbers of those numpy expressions, which every other path evaluates.
     """
-    f = check_frequency_grid(f_hz)
-    scale, wts = _scale_and_weights(psd_scale, mean_square_weights, f.size)
+    per_sample = np.ndim(f_hz) > 1
+    if per_sample:
+        if any(s.kind == "acoustic" for s in system.excitation.sources):
+            raise InputError(f"frequency grid: per-sample shape {np.shape(f_hz)} with an acoustic source; expected a "
+                             "1-D common grid (the acoustic field's spectra are solved on one grid)")
+        f = check_sample_grids(f_hz, np.broadcast_shapes(system.carrier.batch_shape,
+                                                         *[u.batch_shape for u in system.units]))
+        use_compiled = False  # the compiled kernel takes a common grid: the numpy path
+    else:
+        f = check_frequency_grid(f_hz)
+    scale, wts = _scale_and_weights(psd_scale, mean_square_weights, f.shape)
     if any(s.kind == "acoustic" for s in system.excitation.sources):
         return _scaled(_solve_with_acoustic(system, f, keep_transfer=keep_transfer, include_free=include_free,
                                             include_modal=include_modal, check_truncation=check_truncation,
                                             use_compiled=use_compiled, keep_paths=keep_paths), scale, wts)
     if check_truncation:
-        _truncation_check(system, f[-1])
+        _truncation_check(system, float(f.max()))
     omega = 2.0 * np.pi * f
     car = system.carrier
     exc = system.excitation
@@ -714,15 +751,15 @@ def solve(
     ), scale, wts)
 
 
-def _scale_and_weights(psd_scale, weights, n_freq):
+def _scale_and_weights(psd_scale, weights, grid_shape):
     """``solve``'s ``psd_scale`` and ``mean_square_weights`` as float arrays (None stays None)."""
     scale = None if psd_scale is None else np.asarray(psd_scale, dtype=float)
     if weights is None:
         return scale, None
     w = np.asarray(weights, dtype=float)
-    if w.shape != (n_freq,):
-        raise InputError(f"solve: mean_square_weights has shape {w.shape}; expected ({n_freq},), one weight per "
-                         "frequency of the grid")
+    if w.shape != tuple(grid_shape):
+        raise InputError(f"solve: mean_square_weights has shape {w.shape}; expected {tuple(grid_shape)}, one weight "
+                         "per frequency of the grid")
     return scale, w
 
 
@@ -741,7 +778,7 @@ def _scaled(resp: CoupledResponse, scale, wts) -> CoupledResponse:
         psd = psd * scale[..., None, None]
         if paths is not None:
             paths = {k: v * scale[..., None, None] for k, v in paths.items()}
-    ms = None if wts is None else np.sum(psd * wts[:, None], axis=-2)
+    ms = None if wts is None else np.sum(psd * wts[..., :, None], axis=-2)
     return replace(resp, psd=psd, path_psd=paths, mean_square=ms)
 
 

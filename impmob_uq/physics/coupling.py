@@ -229,21 +229,21 @@ def woodbury_transfer_functions(omega, receptance, mode_shapes, apparent_mass_bl
     w2 = np.asarray(omega, dtype=float) ** 2
     phi = np.asarray(mode_shapes, dtype=float)
     k = phi.shape[-1]
-    c = -w2[:, None] * np.asarray(receptance)  # (*b, F, n)
+    c = -w2[..., :, None] * np.asarray(receptance)  # (*b, F, n)
     v = phi
     if residual_u is not None and np.shape(residual_u)[-1] > 0:
         ut = np.swapaxes(np.asarray(residual_u, dtype=float), -1, -2)  # (*b, r, k)
         lead_v = np.broadcast_shapes(phi.shape[:-2], ut.shape[:-2])
         v = np.concatenate([np.broadcast_to(phi, lead_v + phi.shape[-2:]),
                             np.broadcast_to(ut, lead_v + ut.shape[-2:])], axis=-2)
-        cs = -w2[:, None] * np.asarray(residual_s, dtype=float)[..., None, :]  # (*b, F, r)
+        cs = -w2[..., :, None] * np.asarray(residual_s, dtype=float)[..., None, :]  # (*b, F, r)
         if residual_factor is not None:
             cs = cs * np.asarray(residual_factor)[..., :, None]
         lead_c = np.broadcast_shapes(c.shape[:-1], cs.shape[:-1])
         c = np.concatenate([np.broadcast_to(c, lead_c + c.shape[-1:]), np.broadcast_to(cs, lead_c + cs.shape[-1:])],
                            axis=-1)
     vt = np.swapaxes(v, -1, -2)[..., None, :, :]  # (*b, 1, k, N)
-    mv = block_left_multiply(apparent_mass_blocks, dof_indices, np.broadcast_to(vt, vt.shape[:-3] + (w2.size,)
+    mv = block_left_multiply(apparent_mass_blocks, dof_indices, np.broadcast_to(vt, vt.shape[:-3] + (w2.shape[-1],)
                                                                                  + vt.shape[-2:]), k)  # M~ V^T
     y = block_left_multiply(apparent_mass_blocks, dof_indices, free_acceleration, k)  # M~ A0
     v_f = v[..., None, :, :]  # (*b, 1, N, k)

@@ -4,7 +4,7 @@ The impedance of Eq. (15) is ``Z_e = j omega M~``; the solver works with the app
 itself (accelerance form, see :mod:`~impmob_uq.physics.coupling`), and the block-diagonal
 assembly of Eq. (17) is never formed (:func:`~impmob_uq.physics.coupling.block_left_multiply`).
 
-Shapes: ``omega`` (n_freq,) [rad/s]; unit arrays may carry leading batch axes.
+Shapes: ``omega`` (n_freq,) or per sample (*b, n_freq) [rad/s]; unit arrays may carry leading batch axes.
 """
 
 import numpy as np
@@ -18,7 +18,7 @@ def modal_transmissibility(omega, natural_frequency_hz, damping_ratio):
     """
     wn = 2.0 * np.pi * np.asarray(natural_frequency_hz, dtype=float)[..., None, :]
     xi = np.asarray(damping_ratio, dtype=float)[..., None, :]
-    w = np.asarray(omega, dtype=float)[:, None]
+    w = np.asarray(omega, dtype=float)[..., :, None]
     num = wn**2 + 2j * xi * wn * w
     return num / (num - w**2)
 
@@ -55,5 +55,5 @@ def apparent_mass(omega, natural_frequency_hz, damping_ratio, participation, res
     out = mt + np.asarray(residual_mass, dtype=float)[..., None, :, :]
     if boundary_stiffness is not None:
         w2 = np.asarray(omega, dtype=float) ** 2
-        out = out - np.asarray(boundary_stiffness, dtype=float)[..., None, :, :] / w2[:, None, None]
+        out = out - np.asarray(boundary_stiffness, dtype=float)[..., None, :, :] / w2[..., :, None, None]
     return out

@@ -1,7 +1,8 @@
 """Carrier modal mobility (Eq. 13), static residual (Eq. 20) and free interface motion (Eqs. 21-22).
 
-Shapes: ``omega`` is (n_freq,) [rad/s]; modal arrays may carry leading batch axes ``(*b, ...)``;
-results are ``(*b, n_freq, ...)``.
+Shapes: ``omega`` is (n_freq,) [rad/s], or (*b, n_freq) for per-sample frequencies (one row per
+sample of a batch, :func:`impmob_uq.solver.solve` with a 2-D grid); modal arrays may carry leading
+batch axes ``(*b, ...)``; results are ``(*b, n_freq, ...)``.
 """
 
 import numpy as np
@@ -26,7 +27,7 @@ def modal_receptance(omega, natural_frequency_hz, damping, damping_model="viscou
     """
     wn = 2.0 * np.pi * np.asarray(natural_frequency_hz, dtype=float)[..., None, :]
     d = np.asarray(damping, dtype=float)[..., None, :]
-    w = np.asarray(omega, dtype=float)[:, None]
+    w = np.asarray(omega, dtype=float)[..., :, None]
     if damping_model == "viscous":
         imag = 2.0 * d * wn * w
     elif damping_model == "hysteretic":
@@ -81,7 +82,7 @@ def residual_damping_factor(omega, damping_model, damping, stiffness_damping_bet
     w = np.asarray(omega, dtype=float)
     if damping_model == "hysteretic":
         eta = np.mean(np.asarray(damping, dtype=float), axis=-1)[..., None]
-        return np.broadcast_to(1.0 / (1.0 + 1j * eta), eta.shape[:-1] + w.shape)
+        return np.broadcast_to(1.0 / (1.0 + 1j * eta), np.broadcast_shapes(eta.shape, w.shape))
     if stiffness_damping_beta_s is not None:
         return 1.0 / (1.0 + 1j * float(stiffness_damping_beta_s) * w)
     return None
@@ -120,7 +121,7 @@ def interface_accelerance(omega, receptance, mode_shapes, residual=None, residua
     if residual is not None:
         g = np.asarray(residual, dtype=float)[..., None, :, :]
         acc = acc + (g if residual_factor is None else g * np.asarray(residual_factor)[..., :, None, None])
-    return -w2[:, None, None] * acc
+    return -w2[..., :, None, None] * acc
 
 
 def free_interface_acceleration(omega, receptance, mode_shapes, participation, rigid_shapes):
@@ -135,7 +136,7 @@ def free_interface_acceleration(omega, receptance, mode_shapes, participation, r
     phi = np.asarray(mode_shapes, dtype=float)
     lnr = np.asarray(participation, dtype=float)
     flex = np.einsum("...ni,...fn,...nr->...fir", phi, receptance, lnr, optimize=True)
-    return np.asarray(rigid_shapes, dtype=float).T + w2[:, None, None] * flex
+    return np.asarray(rigid_shapes, dtype=float).T + w2[..., :, None, None] * flex
 
 
 def free_interface_acceleration_force(omega, receptance, mode_shapes, force_shapes):
@@ -147,4 +148,4 @@ def free_interface_acceleration_force(omega, receptance, mode_shapes, force_shap
     w2 = np.asarray(omega, dtype=float) ** 2
     flex = np.einsum("...ni,...fn,...nq->...fiq", np.asarray(mode_shapes, float), receptance,
                      np.asarray(force_shapes, float), optimize=True)
-    return -w2[:, None, None] * flex
+    return -w2[..., :, None, None] * flex

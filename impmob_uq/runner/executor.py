@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import BackendError, ImpmobError, InputError
+from ..physics.refine import refine
 from ..progress import Progress
 from ..solver import Channels, check_frequency_grid, solve
 from ..uq.apply import apply_samples
@@ -53,13 +54,23 @@ DASK_CONNECT_TIMEOUT_S = 10.0
 # ----------------------------------------------------------------------------- evaluation
 def _solve_rows(ctx: RunContext, values: np.ndarray):
     """(psd, mean squares) of the sample rows: the solver applies the PSD scale and adds the
-    trapezoid sums while it writes the PSDs (the numbers of ``psd * scale`` and of reduce_psd's sums)."""
+    trapezoid sums while it writes the PSDs (the numbers of ``psd * scale`` and of reduce_psd's sums).
+
+    With ``refine_points = E > 0``: the mean squares are each sample's on the union of the grid and
+    E points of its own, by the reduction's rule (:func:`impmob_uq.physics.refine.refine`; one more
+    solve of the batch with per-sample frequencies, the solver's numpy path)."""
     batch, scale = apply_samples(ctx.system, ctx.bindings, values)
-    w = spectral_weights(np.asarray(ctx.f_hz, float), ctx.reduction.band_edges_hz)[0]
-    r = solve(batch, ctx.f_hz, include_free=ctx.reduction.include_free,
-              include_modal=ctx.reduction.include_modal, check_truncation=False, psd_scale=scale,
-              mean_square_weights=w)
-    return r.psd, r.mean_square
+    red = ctx.reduction
+    w = spectral_weights(np.asarray(ctx.f_hz, float), red.band_edges_hz)[0]
+    kw = {"include_free": red.include_free, "include_modal": red.include_modal, "check_truncation": False,
+          "psd_scale": scale}
+    r = solve(batch, ctx.f_hz, mean_square_weights=w, **kw)
+    n_refine = getattr(red, "refine_points", 0)
+    if not n_refine:
+        return r.psd, r.mean_square
+    ms = refine(ctx.f_hz, r.psd, lambda fe: solve(batch, fe, **kw).psd, n_refine,
+                quadrature=getattr(red, "quadrature", "trapezoid"))[0]
+    return r.psd, ms
 
 
 def evaluate_chunk(ctx: RunContext, index: int, start: int, values: np.ndarray, fail_fast: bool = False) -> ChunkResult:
@@ -80,9 +91,11 @@ def evaluate_chunk(ctx: RunContext, index: int, start: int, values: np.ndarray, 
         psd = None
     if psd is None:  # isolate the failing rows
         psd = np.full((n, len(ctx.f_hz), len(ctx.channels.names)), np.nan)
+        ms = np.full((n, len(ctx.channels.names)), np.nan)  # the rows' own mean squares (refined ones too)
         for i in range(n):
             try:
-                psd[i] = _solve_rows(ctx, values[i:i + 1])[0][0]
+                p_i, m_i = _solve_rows(ctx, values[i:i + 1])
+                psd[i], ms[i] = p_i[0], m_i[0]
             except ImpmobError as exc:
                 failures.append((start + i, str(exc)))
     rms, band, kept = reduce_psd(ctx, psd, ms)

@@ -10,6 +10,8 @@
   other samples of its chunk (hence identical results for every chunking, backend and n_jobs);
   with ``quadrature = "peak"`` it adds the peak corrections of
   :func:`impmob_uq.physics.spectral.peak_corrections` (per sample and channel as well).
+  With ``refine_points = E > 0`` the rms is each sample's on the union of the grid and E points
+  of its own (:mod:`impmob_uq.physics.refine`, solved by the executor's ``_solve_rows``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from ..model import CoupledSystem
+from ..physics.refine import check_refine_points
 from ..physics.spectral import QUADRATURES, band_weights, corrected_mean_square, peak_corrections, trapezoid_weights
 from ..solver import Channels, build_channels
 from ..uq.apply import Binding
@@ -46,6 +49,11 @@ class Reduction:
         Rule of the rms and band mean squares (:func:`impmob_uq.physics.spectral.mean_square`).
         Not compared (``==``) and hashed into :meth:`RunContext.fingerprint` only when not the
         trapezoid rule, so that the fingerprints of trapezoid runs are those from before it existed.
+    refine_points : int
+        E >= 0: each sample's rms on the union of the grid and E points of its own
+        (:func:`impmob_uq.physics.refine.refine`, by ``quadrature``); 0 (default) is off. Band
+        mean squares and kept PSDs stay on the grid. Like ``quadrature``: not compared, and
+        hashed into the fingerprint only when not 0.
     """
 
     keep_psd: bool = False
@@ -55,12 +63,14 @@ class Reduction:
     psd_quantities: tuple[str, ...] = ("accel", "force", "modal", "free_accel")
     band_quantities: tuple[str, ...] = ("accel", "force")
     quadrature: str = field(default="trapezoid", compare=False)
+    refine_points: int = field(default=0, compare=False)
 
     def __post_init__(self):
         if self.quadrature not in QUADRATURES:
             from ..errors import InputError
 
             raise InputError(f"Reduction.quadrature: {self.quadrature!r}; expected one of {list(QUADRATURES)}")
+        object.__setattr__(self, "refine_points", check_refine_points(self.refine_points))
 
 
 @dataclass(frozen=True)
@@ -71,6 +81,14 @@ class RunContext:
     bindings: tuple[Binding, ...]
     f_hz: np.ndarray
     reduction: Reduction = field(default_factory=Reduction)
+
+    def __post_init__(self):
+        if getattr(self.reduction, "refine_points", 0) and any(
+                s.kind == "acoustic" for s in self.system.excitation.sources):
+            from ..errors import InputError
+
+            raise InputError(f"[frequency] refine_points: {self.reduction.refine_points}; expected 0 with an acoustic "
+                             "source (its pressure field's spectra are solved on the common grid only)")
 
     @cached_property
     def channels(self) -> Channels:
@@ -93,6 +111,8 @@ class RunContext:
         """Stable hash of the model, parameter bindings, grid and reduction (not of pickles,
         whose bytes can change with the libraries loaded)."""
         extra = () if self.reduction.quadrature == "trapezoid" else (f"quadrature:{self.reduction.quadrature}",)
+        if getattr(self.reduction, "refine_points", 0):
+            extra += (f"refine_points:{self.reduction.refine_points}",)
         return _fingerprint(self.system, self.bindings, self.reduction, np.asarray(self.f_hz, float), *extra)
 
 
@@ -157,7 +177,9 @@ def reduce_psd(ctx, psd: np.ndarray, mean_square: np.ndarray | None = None):
     """Reduce PSDs ``(n, n_freq, n_channels)`` of one chunk to ``(rms, band_ms, kept_psd)``.
 
     ``mean_square`` (n, n_channels): the trapezoid sums ``np.sum(psd * w_rms[:, None], axis=-2)``
-    when the solver already added them (``solve(..., mean_square_weights=w_rms)``, the same bits).
+    when the solver already added them (``solve(..., mean_square_weights=w_rms)``, the same bits);
+    with ``ctx.reduction.refine_points > 0``: the refined mean squares of the executor's
+    ``_solve_rows`` (the rule already applied: used as they are).
 
     rms ``(n, n_channels)`` float64 [unit]; band mean squares ``(n, n_bands, n_band_channels)``
     float32 [unit^2] or None; the kept PSDs ``(n, n_freq, n_psd_channels)`` float32 or None.
@@ -171,7 +193,8 @@ def reduce_psd(ctx, psd: np.ndarray, mean_square: np.ndarray | None = None):
     # sample's numbers never depend on the other samples of its chunk
     peak = getattr(red, "quadrature", "trapezoid") == "peak"
     ms = np.sum(psd * w_rms[:, None], axis=-2) if mean_square is None else mean_square
-    if peak:
+    refined = bool(getattr(red, "refine_points", 0)) and mean_square is not None
+    if peak and not refined:
         ms = corrected_mean_square(ms, peak_corrections(ctx.f_hz, psd, axis=-2)[0])
     rms = np.sqrt(ms)
     band = None

@@ -31,7 +31,7 @@ CARRIER_KINDS = ("file", "plate", "table") + FE_CARRIER_KINDS
 UNIT_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 _FREQ_KEYS = ("min_hz", "max_hz", "points", "spacing", "tolerance", "band_tolerance", "pilot_samples", "check_samples",
-              "placement", "quadrature")
+              "placement", "quadrature", "refine_points")
 _CARRIER_KEYS = ("kind", "file", "modes_file", "compliance_file", "mass_kg", "length_x_m", "length_y_m",
                  "first_frequency_hz", "bending_stiffness_nm", "damping", "q", "damping_model",
                  "max_frequency_hz", "use_residual", "damped_residual", "stiffness_damping_beta_s", "n_terms",
@@ -100,6 +100,10 @@ class FrequencySettings:
         Rule of the rms and band mean squares of computed spectra on the grid: ``"trapezoid"``
         (default) or ``"peak"``, the peak-corrected trapezoid rule
         (:func:`impmob_uq.physics.spectral.peak_corrections`); an adaptive grid is sized with it.
+    refine_points : int
+        Points of each sample's own (per-sample refinement of its rms, :mod:`impmob_uq.physics.refine`):
+        the rms of every sample is computed on the union of the grid and its own points; 0 (default)
+        is off. Band mean squares and PSDs stay on the grid.
     result : AdaptiveGrid or None
         The adaptive grid once resolved (:meth:`resolved`).
     """
@@ -115,6 +119,7 @@ class FrequencySettings:
     check_samples: int | None = None
     quadrature: str = "trapezoid"
     result: object = field(default=None, compare=False, repr=False)
+    refine_points: int = 0
 
     def pilot(self, system, space=None, targets=None):
         """The pilot's batched system (:func:`impmob_uq.uq.apply.apply_samples` of
@@ -255,6 +260,7 @@ def read_frequency(root: Table) -> FrequencySettings | None:
     check = t.integer("check_samples", None, ge=0, le=1000)
     placement = t.string("placement", None, choices=PLACEMENTS)
     quadrature = t.string("quadrature", "trapezoid", choices=QUADRATURES)
+    refine = t.integer("refine_points", 0, ge=0, le=100_000)
     for key, value in (("tolerance", tol), ("band_tolerance", band_tol), ("pilot_samples", pilot),
                        ("check_samples", check), ("placement", placement)):
         if value is not None and spacing != "adaptive":
@@ -264,7 +270,8 @@ def read_frequency(root: Table) -> FrequencySettings | None:
         return None
     if None in (fmin, fmax, n, spacing):
         return None
-    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement, check, quadrature)
+    return FrequencySettings(fmin, fmax, n, spacing, tol, band_tol, pilot, placement, check, quadrature,
+                             refine_points=0 if refine is None else refine)
 
 
 # --------------------------------------------------------------------------- units

@@ -1,0 +1,128 @@
+"""Per-sample refinement of the rms against a fine grid, on every shipped study (issue 15 item 3).
+
+For every shipped study: a common log grid of ``common`` points over the study's band (the PSDs of
+a run, the percentiles) and E points per sample of its own (:mod:`impmob_uq.physics.refine`,
+``[frequency] refine_points = E``), the rms by the peak rule (``--quadrature``) on the union,
+against the trapezoid rule on a fine log grid (30000 points; 16000 for the acoustic study) of the
+same band. Points count as ``common + E`` (``total``, ``/1200``: the ratio to the issue's
+1200-point grid). Columns:
+
+* ``held max``, ``held p95``: largest and 95th-percentile rms error (largest over channels) of
+  held-out samples of the design (uniform draws, seed 7, as bench_adaptive_grid.py), used for
+  nothing else (the refinement has no sizing step: every sample is held out);
+* ``common only``: the same common grid without the refinement (largest error);
+* ``nominal``: the nominal system's error with the refinement;
+* ``us/pt``: the refinement's solve (numpy path, per-sample frequencies) per sample and own point,
+  against ``us/pt c``, the common grid's (compiled kernel when numba is installed).
+
+``two_dof`` and ``metop_panel_fe`` have no parameters (nominal only), and the acoustic study's
+field is solved on one grid only (refine_points is refused: ``n/a``).
+Run:  python benchmarks/bench_refine.py [study ...] [--common 250] [--points 128,150] [--held 64]
+[--quadrature peak]
+"""
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_adaptive_grid import ALL, HELD_SEED, STUDIES, _other_kind, _solve
+
+from impmob_uq.physics.refine import refine
+from impmob_uq.physics.spectral import mean_square
+from impmob_uq.solver import solve
+from impmob_uq.study.config import load_study
+
+FINE = 30000
+
+
+def _batch(p):
+    return p if p.ndim == 3 else p[None]
+
+
+def study_rows(name, commons=(250,), points=(128,), n_held=64, quadrature="peak"):
+    """Rows (dicts) of the table for one study: one per (common, E)."""
+    if "acoustic" in name:
+        return [{"study": name, "common": c, "E": e, "na": True} for c in commons for e in points]
+    if name in ("two_dof", "metop_panel_fe/metop_panel_fe"):
+        system, _, fr = _other_kind(name)
+        held = None
+        lo, hi = fr.min_hz, fr.max_hz
+    else:
+        st = load_study(STUDIES / f"{name}.toml")
+        system, space = st.system, st.space
+        lo, hi = st.frequency.min_hz, st.frequency.max_hz
+        held = None
+        if space is not None and n_held:
+            from impmob_uq.uq.apply import apply_samples
+
+            unit = np.random.default_rng(HELD_SEED).random((n_held, space.dimension))
+            held = apply_samples(system, st.bindings(), space.transform(unit))[0]
+    fine = np.geomspace(lo, hi, FINE)
+    cases = [("nominal", system)] + ([] if held is None else [("held", held)])
+    ref = {k: np.trapezoid(_batch(_solve(s, fine)), fine, axis=-2) for k, s in cases}
+    rows = []
+    for n in commons:
+        f = np.geomspace(lo, hi, n)
+        for e in points:
+            out = {"study": name, "common": n, "E": e, "total": n + e, "na": False}
+            for k, s in cases:
+                t = time.perf_counter()
+                p = _batch(solve(s, f, check_truncation=False).psd)
+                tc = time.perf_counter() - t
+                times = []
+
+                def psd_of(fe, s=s, times=times):
+                    t0 = time.perf_counter()
+                    q = solve(s, fe, check_truncation=False).psd
+                    times.append(time.perf_counter() - t0)
+                    return _batch(q)
+
+                ms = refine(f, p, psd_of, e, quadrature=quadrature)[0]
+                err = np.max(np.abs(np.sqrt(ms / ref[k]) - 1), axis=-1)
+                err0 = np.max(np.abs(np.sqrt(mean_square(f, p, axis=-2, quadrature=quadrature) / ref[k]) - 1), axis=-1)
+                out[f"{k}_max"] = float(err.max())
+                out[f"{k}_p95"] = float(np.quantile(err, 0.95))
+                out[f"{k}_common"] = float(err0.max())
+                if k == cases[-1][0]:
+                    out["us_pt"] = 1e6 * sum(times) / (p.shape[0] * e)
+                    out["us_pt_common"] = 1e6 * tc / (p.shape[0] * n)
+            rows.append(out)
+    return rows
+
+
+def main(names=ALL, commons=(250,), points=(128,), n_held=64, quadrature="peak"):
+    print(f"{'study':<32} {'common':>6} {'E':>4} {'total':>5} {'/1200':>5} {'held max':>8} {'held p95':>8} "
+          f"{'common only':>11} {'nominal':>8} {'us/pt':>6} {'us/pt c':>7}", flush=True)
+    rows = []
+    for name in names:
+        for r in study_rows(name, commons, points, n_held, quadrature):
+            rows.append(r)
+            if r["na"]:
+                print(f"{name:<32} {r['common']:6d} {r['E']:4d}   n/a (acoustic field: one grid)", flush=True)
+                continue
+            held = "held" if "held_max" in r else "nominal"
+            print(f"{name:<32} {r['common']:6d} {r['E']:4d} {r['total']:5d} {r['total'] / 1200:5.2f} "
+                  f"{r.get('held_max', np.nan):8.1e} {r.get('held_p95', np.nan):8.1e} {r[held + '_common']:11.1e} "
+                  f"{r['nominal_max']:8.1e} {r['us_pt']:6.1f} {r['us_pt_common']:7.1f}", flush=True)
+    return rows
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("studies", nargs="*", default=list(ALL))
+    ap.add_argument("--common", default="250", help="points of the common log grid, comma-separated (default 250)")
+    ap.add_argument("--points", default="128", help="E, points per sample, comma-separated (default 128)")
+    ap.add_argument("--held", type=int, default=64, help="held-out samples per study (default 64)")
+    ap.add_argument("--quadrature", choices=("trapezoid", "peak"), default="peak")
+    a = ap.parse_args()
+    main(tuple(a.studies), tuple(int(x) for x in a.common.split(",")), tuple(int(x) for x in a.points.split(",")),
+         a.held, a.quadrature)
