@@ -154,7 +154,8 @@ def _reduction(study, key):
     practice) for Monte Carlo only, band mean squares for Sobol."""
     return Reduction(keep_psd=(key == "monte_carlo"), band_edges_hz=_bands(study)[0] if key == "sobol" else None,
                      include_free=(key == "monte_carlo"), psd_quantities=PSD_QUANTITIES,
-                     band_quantities=BAND_QUANTITIES, quadrature=study.frequency.quadrature)
+                     band_quantities=BAND_QUANTITIES, quadrature=study.frequency.quadrature,
+                     refine_points=study.frequency.refine_points)
 
 
 def _preflight(study, settings, execution, chunk_dir) -> None:
