@@ -18,6 +18,7 @@ import io
 import json
 import re
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,13 +82,26 @@ def _write_design(design, path: Path) -> Path:
     return _write_text(path, text, compress=design.n_samples > LARGE_ROWS)
 
 
-def _write_study_files(result, folder: Path) -> None:
+def _is_design(result, key: str) -> bool:
+    return key.startswith("design_") and key[len("design_"):] in result.designs
+
+
+def _write_designs(result, folder: Path) -> None:
+    """The sample designs (``design_<name>.csv[.gz]``, 17 digits: the largest files; nothing
+    else reads them while the folder is written)."""
+    for key in result.tables:
+        if _is_design(result, key):
+            _write_design(result.designs[key[len("design_"):]], folder / f"{key}.csv")
+
+
+def _write_study_files(result, folder: Path, *, designs: bool = True) -> None:
+    """Every table and spec of ``result`` (the designs too unless ``designs`` is false)."""
     (folder / "study.toml").write_text(result.study.text, encoding="utf-8", newline="\n")
     for key, frame in result.tables.items():
-        if key.startswith("design_") and key[len("design_"):] in result.designs:
-            _write_design(result.designs[key[len("design_"):]], folder / f"{key}.csv")
-        else:
+        if not _is_design(result, key):
             write_table(frame, folder / f"{key}.csv")
+    if designs:
+        _write_designs(result, folder)
     for key, (spec, note) in result.specs.items():
         write_spec(folder / f"{key}.csv", spec, note)
     if result.messages:
@@ -150,14 +164,20 @@ def write_results(result, results_root="results", *, report: bool = True, quiet:
             elif hasattr(result, "cases"):  # a study with load cases: a folder per case, then the axes side by side
                 _write_load_cases(result, partial, report=report, quiet=quiet)
             else:
-                _write_study_files(result, partial)
+                _write_study_files(result, partial, designs=False)
                 manifest = dict(result.manifest)
                 (partial / "manifest.json").write_text(_json(manifest), encoding="utf-8")
-                if report:
-                    from ..study.report import build_report
+                # the designs are formatted in a thread while the report is drawn in worker
+                # processes and printed by Chromium (the main process mostly waits there); the
+                # same files either way, the pool waits for the thread on any exit
+                with ThreadPoolExecutor(max_workers=1) as pool:
+                    designs = pool.submit(_write_designs, result, partial)
+                    if report:
+                        from ..study.report import build_report
 
-                    build_report(partial, quiet=quiet, pdf=True,
-                                 n_jobs=int((getattr(result, "run_info", None) or {}).get("n_jobs") or 1))
+                        build_report(partial, quiet=quiet, pdf=True,
+                                     n_jobs=int((getattr(result, "run_info", None) or {}).get("n_jobs") or 1))
+                    designs.result()
                 manifest["files"] = sorted(str(p.relative_to(partial)) for p in partial.rglob("*")
                                            if p.is_file() and p.name != "run_info.json") + ["manifest.json"]
                 manifest["files"] = sorted(set(manifest["files"]))

@@ -11,6 +11,7 @@ specs keyed by the file they become; :mod:`impmob_uq.io.results` writes them.
 
 from __future__ import annotations
 
+import threading
 import warnings
 from dataclasses import dataclass, field
 
@@ -98,22 +99,48 @@ def _unit_levels(f, acc, frc, free, modal, nominal, lv_kw, mt_kw):
     return lv, mt
 
 
-def _map_units(jobs, n_jobs: int):
-    """``_unit_levels`` over the units, in order; in ``n_jobs`` worker processes when more than
-    one (the same numbers: each unit's envelopes are a pure function of its inputs)."""
-    if n_jobs > 1 and len(jobs) > 1:
-        from joblib import Parallel, delayed
+def _map_units(jobs, n_jobs: int, alongside=None):
+    """``_unit_levels`` over the units, in order, and ``alongside()``: (derived, its value).
 
-        return Parallel(n_jobs=min(n_jobs, len(jobs)), backend="loky")(delayed(_unit_levels)(*j) for j in jobs)
-    return [_unit_levels(*j) for j in jobs]
+    With ``n_jobs`` > 1 the units run in that many worker processes (the same numbers: each
+    unit's envelopes are a pure function of its inputs) and ``alongside`` meanwhile in a daemon
+    thread of this process, which only waited for the workers before. The workers are handed
+    the units from this thread, so Ctrl-C stops them as it did (joblib cancels its tasks), and
+    the thread, pure computation, ends with the process. Else one after the other."""
+    if not (n_jobs > 1 and len(jobs) > 1):
+        derived = [_unit_levels(*j) for j in jobs]
+        return derived, (alongside() if alongside is not None else None)
+    from joblib import Parallel, delayed
+
+    out: dict = {}
+
+    def target():
+        try:
+            out["value"] = alongside()
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            out["error"] = exc
+
+    side = None
+    if alongside is not None:
+        side = threading.Thread(target=target, name="impmob-alongside-levels", daemon=True)
+        side.start()
+    derived = Parallel(n_jobs=min(n_jobs, len(jobs)), backend="loky")(delayed(_unit_levels)(*j) for j in jobs)
+    if side is not None:
+        side.join()
+        if "error" in out:
+            raise out["error"]
+    return derived, out.get("value")
 
 
-def compute_levels(study, mc_run, nominal, n_jobs: int = 1) -> LevelsResult:
+def compute_levels(study, mc_run, nominal, n_jobs: int = 1, *, alongside=None):
     """Derive the levels of every unit from the Monte Carlo run (none without its PSDs).
 
-    ``n_jobs`` > 1 derives the units' envelopes in that many worker processes (same numbers)."""
+    ``n_jobs`` > 1 derives the units' envelopes in that many worker processes (same numbers).
+    ``alongside``: a callable of no arguments, run while the workers derive the envelopes (the
+    study's summaries, which do not depend on the levels; in a thread when ``n_jobs`` > 1); with
+    it the function returns ``(LevelsResult, alongside())``, else the LevelsResult."""
     if mc_run is None or mc_run.psd is None:
-        return LevelsResult()
+        return LevelsResult() if alongside is None else (LevelsResult(), alongside())
     s = study.levels
     f = np.asarray(mc_run.f_hz)
     ok = ~mc_run.failed
@@ -152,9 +179,10 @@ def compute_levels(study, mc_run, nominal, n_jobs: int = 1) -> LevelsResult:
         keys.append((dof, acc, frc, free))
         jobs.append((f, samples(**acc), samples(**frc), samples(**free), modal,
                      {"accel": nom(**acc), "force": nom(**frc), "free": nom(**free)}, lv_kw, mt_kw))
-    derived = _map_units(jobs, n_jobs)
+    derived, value = _map_units(jobs, n_jobs, alongside)
     with threadpool_limits(1):  # the rest of the stage as reproducible as the envelopes (see _unit_levels)
-        return _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived)
+        levels = _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived)
+    return levels if alongside is None else (levels, value)
 
 
 def _assemble(study, f, s, car, options, nominal, samples, nom, keys, derived) -> LevelsResult:

@@ -88,10 +88,13 @@ def run_study(
                         keep_paths=_has_acoustic_source(study))
     runs, designs, timings, adaptive, replicas = _run_designs(study, designs, execution, chunk_dir, resume,
                                                               fail_fast, say)
-    with say.phase("summaries (percentiles, statistics, Sobol, Morris)"):
-        tables, notes = _summaries(study, designs, runs, nominal, adaptive, replicas)
-    with say.phase("levels (envelopes, margins, force limits)"):
-        levels = compute_levels(study, runs.get("monte_carlo"), nominal, n_jobs=execution.n_jobs)
+    # the summaries do not depend on the levels: they run here while the workers derive the
+    # units' envelopes (the same tables either way)
+    with say.phase("summaries and levels (percentiles, statistics, Sobol, Morris; envelopes, margins, "
+                   "force limits)"):
+        levels, (tables, notes) = compute_levels(
+            study, runs.get("monte_carlo"), nominal, n_jobs=execution.n_jobs,
+            alongside=lambda: _summaries(study, designs, runs, nominal, adaptive, replicas))
     tables.update(levels.tables)
     summary = summaries.summary_table(study, {**tables, "levels_summary": levels.summary}, nominal)
     tables["summary"] = summary
