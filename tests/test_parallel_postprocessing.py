@@ -35,6 +35,19 @@ def test_levels_with_two_workers_equal_one():
     for key, (spec, note) in one.specs.items():
         other, other_note = two.specs[key]
         assert (spec.frequency_hz == other.frequency_hz).all() and (spec.asd == other.asd).all() and note == other_note
+    # the study's summaries run alongside (a thread of this process while the workers derive the
+    # envelopes): the same levels, the callable's own value, and its error raised here
+    three, value = compute_levels(study, mc, result.nominal, n_jobs=2, alongside=lambda: ("summaries", 42))
+    assert value == ("summaries", 42)
+    assert three.summary.equals(one.summary)
+    for key in one.tables:
+        assert one.tables[key].equals(three.tables[key]), key
+
+    def fails():
+        raise ValueError("summaries failed")
+
+    with pytest.raises(ValueError, match="summaries failed"):
+        compute_levels(study, mc, result.nominal, n_jobs=2, alongside=fails)
 
 
 @pytest.mark.slow
