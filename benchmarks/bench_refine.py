@@ -17,7 +17,7 @@ same band. Points count as ``common + E`` (``total``, ``/1200``: the ratio to th
 
 ``two_dof`` and ``metop_panel_fe`` have no parameters (nominal only), and the acoustic study's
 field is solved on one grid only (refine_points is refused: ``n/a``).
-Run:  python benchmarks/bench_refine.py [study ...] [--common 250] [--points 128,150] [--held 64]
+Run:  python benchmarks/bench_refine.py [study ...] [--common 250] [--points 150] [--held 64]
 [--quadrature peak]
 """
 
@@ -48,7 +48,7 @@ def _batch(p):
     return p if p.ndim == 3 else p[None]
 
 
-def study_rows(name, commons=(250,), points=(128,), n_held=64, quadrature="peak"):
+def study_rows(name, commons=(250,), points=(150,), n_held=64, quadrature="peak"):
     """Rows (dicts) of the table for one study: one per (common, E)."""
     if "acoustic" in name:
         return [{"study": name, "common": c, "E": e, "na": True} for c in commons for e in points]
@@ -99,7 +99,7 @@ def study_rows(name, commons=(250,), points=(128,), n_held=64, quadrature="peak"
     return rows
 
 
-def main(names=ALL, commons=(250,), points=(128,), n_held=64, quadrature="peak"):
+def main(names=ALL, commons=(250,), points=(150,), n_held=64, quadrature="peak"):
     print(f"{'study':<32} {'common':>6} {'E':>4} {'total':>5} {'/1200':>5} {'held max':>8} {'held p95':>8} "
           f"{'common only':>11} {'nominal':>8} {'us/pt':>6} {'us/pt c':>7}", flush=True)
     rows = []
@@ -120,7 +120,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("studies", nargs="*", default=list(ALL))
     ap.add_argument("--common", default="250", help="points of the common log grid, comma-separated (default 250)")
-    ap.add_argument("--points", default="128", help="E, points per sample, comma-separated (default 128)")
+    ap.add_argument("--points", default="150", help="E, points per sample, comma-separated (default 150)")
     ap.add_argument("--held", type=int, default=64, help="held-out samples per study (default 64)")
     ap.add_argument("--quadrature", choices=("trapezoid", "peak"), default="peak")
     a = ap.parse_args()
