@@ -743,14 +743,26 @@ class _Builder:
                   "them); left out of the report to keep it small.")
 
     def sobol(self, units):
+        if self.sobol_head():
+            for unit in units:
+                self.sobol_unit(unit)
+            self.sobol_tail(units)
+
+    def _sobol_indices(self):
+        """sobol_rms.csv when it has indices (``ST``), else None."""
+        s = self.res.frame("sobol_rms")
+        return s if s is not None and not s.empty and "ST" in s else None
+
+    def sobol_head(self) -> bool:
+        """The section's heading and note; False when there are no indices (nothing else follows)."""
         self.add(_Heading("Sensitivity: Sobol' indices"))
         s = self.res.frame("sobol_rms")
         if s is None or s.empty:
             self.note("sobol_rms.csv is absent: no Sobol' ranking.")
-            return
+            return False
         if "ST" not in s:
             self.note(" ".join(map(str, s.iloc[:, 0])))
-            return
+            return False
         manifest = self.res.manifest()
         intervals = [n for n in manifest.get("notes", []) if str(n).startswith("Sobol' intervals")]
         design = manifest.get("designs", {}).get("sobol", {})
@@ -762,29 +774,40 @@ class _Builder:
         self.add(_Para((intervals[0] + " " if intervals else "")
                        + "S1: first-order index, ST: total index; ± the half-width of the confidence interval."
                        + streamed))
+        return True
+
+    def sobol_unit(self, unit):
+        """One unit's ranking tables and figures (nothing without indices or channels of the unit)."""
+        s = self._sobol_indices()
+        if s is None:
+            return
         out_col = _plots._col(s, "channel", "output")
-        for unit in units:
-            chans = [c for c in dict.fromkeys(s[out_col].astype(str))
-                     if c.split("/")[0] == unit and channel_q(c) in self.quantities]
-            if not chans:
-                continue
-            self.add(_Heading(unit, 3))
-            for ch in chans:
-                rows = s[s[out_col].astype(str) == ch].sort_values("ST", ascending=False, kind="stable")
-                table = []
-                for i, r in enumerate(rows.head(_TOP_SOBOL).to_dict("records"), 1):
-                    flags = [f for f, col in (("CI includes 0", "ci_includes_zero"), ("negative S1", "negative_S1"))
-                             if _truthy(r.get(col))]
-                    table.append([str(int(r["rank"])) if _is_number(r.get("rank")) else str(i), str(r["parameter"]),
-                                  _pm(r.get("S1"), r.get("S1_conf")), _pm(r.get("ST"), r.get("ST_conf")),
-                                  ", ".join(flags)])
-                self.add(_Table(["Rank", "Parameter", "S1 ± conf [-]", "ST ± conf [-]", "Flags"], table,
-                                f"{ch} rms: top {len(table)} of {len(rows)} parameters by ST"))
-                if channel_q(ch) == "accel":
-                    self.figure(_plots.plot_sobol_bars, f"sobol_{_safe(ch)}",
-                                f"{ch} rms: first-order and total Sobol' indices with confidence intervals.", ch)
-                    self.figure(_plots.plot_sobol_map, f"sobol_map_{_safe(ch)}",
-                                f"{ch}: total Sobol' index per 1/3-octave band and parameter.", ch)
+        chans = [c for c in dict.fromkeys(s[out_col].astype(str))
+                 if c.split("/")[0] == unit and channel_q(c) in self.quantities]
+        if not chans:
+            return
+        self.add(_Heading(unit, 3))
+        for ch in chans:
+            rows = s[s[out_col].astype(str) == ch].sort_values("ST", ascending=False, kind="stable")
+            table = []
+            for i, r in enumerate(rows.head(_TOP_SOBOL).to_dict("records"), 1):
+                flags = [f for f, col in (("CI includes 0", "ci_includes_zero"), ("negative S1", "negative_S1"))
+                         if _truthy(r.get(col))]
+                table.append([str(int(r["rank"])) if _is_number(r.get("rank")) else str(i), str(r["parameter"]),
+                              _pm(r.get("S1"), r.get("S1_conf")), _pm(r.get("ST"), r.get("ST_conf")),
+                              ", ".join(flags)])
+            self.add(_Table(["Rank", "Parameter", "S1 ± conf [-]", "ST ± conf [-]", "Flags"], table,
+                            f"{ch} rms: top {len(table)} of {len(rows)} parameters by ST"))
+            if channel_q(ch) == "accel":
+                self.figure(_plots.plot_sobol_bars, f"sobol_{_safe(ch)}",
+                            f"{ch} rms: first-order and total Sobol' indices with confidence intervals.", ch)
+                self.figure(_plots.plot_sobol_map, f"sobol_map_{_safe(ch)}",
+                            f"{ch}: total Sobol' index per 1/3-octave band and parameter.", ch)
+
+    def sobol_tail(self, units):
+        """Convergence table and figure, notes on absent files (nothing without indices)."""
+        if self._sobol_indices() is None:
+            return
         self._convergence_table(units)
         if self.res.frame("sobol_bands") is None:
             self.note("sobol_bands.csv is absent: no frequency-by-parameter maps.")
@@ -1052,7 +1075,7 @@ def _tasks(units) -> list:
     """The sections as tasks, the long ones split per unit (same blocks in the same order)."""
     out = []
     for name in SECTIONS:
-        if name in ("levels", "interface"):
+        if name in ("levels", "interface", "sobol"):
             out += [(f"{name}_head",)] + [(f"{name}_unit", u) for u in units] + [(f"{name}_tail", units)]
         else:
             out.append(name)
