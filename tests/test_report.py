@@ -412,3 +412,23 @@ def test_legends_do_not_cover_data(func, what, tmp_path, monkeypatch):
             continue
         box, frame = leg.get_window_extent(renderer), ax.get_window_extent(renderer)
         assert box.x0 >= frame.x1 - 1, (func.__name__, box, frame)
+
+
+@pytest.mark.parametrize("pdf", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["no-pdf", "pdf"])
+def test_while_printing_runs_once_and_its_error_comes_back(tmp_path, pdf):
+    # the results writer formats the sample designs while Chromium prints (a core is idle then):
+    # the callable runs exactly once, with or without a PDF (and without Chromium), and its
+    # error is raised by build_report, not lost in the thread
+    if pdf and report.find_chromium() is None:
+        pytest.skip("no Chromium on the PATH")
+    folder = tmp_path / "fixture"
+    shutil.copytree(FIXTURE, folder)
+    calls = []
+    build_report(folder, pdf=pdf, while_printing=lambda: calls.append((folder / "report.html").exists()))
+    assert calls == [False]  # before the documents are moved into place
+
+    def fails():
+        raise OSError("disk full while writing design_sobol.csv.gz")
+
+    with pytest.raises(OSError, match="disk full"):
+        build_report(folder, pdf=pdf, while_printing=fails)

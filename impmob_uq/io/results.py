@@ -18,7 +18,6 @@ import io
 import json
 import re
 import shutil
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,22 +85,29 @@ def _is_design(result, key: str) -> bool:
     return key.startswith("design_") and key[len("design_"):] in result.designs
 
 
-def _write_designs(result, folder: Path) -> None:
-    """The sample designs (``design_<name>.csv[.gz]``, 17 digits: the largest files; nothing
-    else reads them while the folder is written)."""
-    for key in result.tables:
+def _unread(result, key: str) -> bool:
+    """Files the report does not read: the sample designs and the per-sample rms of every
+    design but the Monte Carlo one (its histograms)."""
+    return _is_design(result, key) or (key.startswith("samples_rms_") and key != "samples_rms_monte_carlo")
+
+
+def _write_unread(result, folder: Path) -> None:
+    """The files of :func:`_unread` (the designs: 17 digits, the largest files)."""
+    for key, frame in result.tables.items():
         if _is_design(result, key):
             _write_design(result.designs[key[len("design_"):]], folder / f"{key}.csv")
+        elif _unread(result, key):
+            write_table(frame, folder / f"{key}.csv")
 
 
-def _write_study_files(result, folder: Path, *, designs: bool = True) -> None:
-    """Every table and spec of ``result`` (the designs too unless ``designs`` is false)."""
+def _write_study_files(result, folder: Path, *, unread: bool = True) -> None:
+    """Every table and spec of ``result`` (those the report does not read only with ``unread``)."""
     (folder / "study.toml").write_text(result.study.text, encoding="utf-8", newline="\n")
     for key, frame in result.tables.items():
-        if not _is_design(result, key):
+        if not _unread(result, key):
             write_table(frame, folder / f"{key}.csv")
-    if designs:
-        _write_designs(result, folder)
+    if unread:
+        _write_unread(result, folder)
     for key, (spec, note) in result.specs.items():
         write_spec(folder / f"{key}.csv", spec, note)
     if result.messages:
@@ -164,20 +170,17 @@ def write_results(result, results_root="results", *, report: bool = True, quiet:
             elif hasattr(result, "cases"):  # a study with load cases: a folder per case, then the axes side by side
                 _write_load_cases(result, partial, report=report, quiet=quiet)
             else:
-                _write_study_files(result, partial, designs=False)
+                _write_study_files(result, partial, unread=False)
                 manifest = dict(result.manifest)
                 (partial / "manifest.json").write_text(_json(manifest), encoding="utf-8")
-                # the designs are formatted in a thread while the report is drawn in worker
-                # processes and printed by Chromium (the main process mostly waits there); the
-                # same files either way, the pool waits for the thread on any exit
-                with ThreadPoolExecutor(max_workers=1) as pool:
-                    designs = pool.submit(_write_designs, result, partial)
-                    if report:
-                        from ..study.report import build_report
+                if report:  # the files the report does not read are written while Chromium prints
+                    from ..study.report import build_report
 
-                        build_report(partial, quiet=quiet, pdf=True,
-                                     n_jobs=int((getattr(result, "run_info", None) or {}).get("n_jobs") or 1))
-                    designs.result()
+                    build_report(partial, quiet=quiet, pdf=True,
+                                 n_jobs=int((getattr(result, "run_info", None) or {}).get("n_jobs") or 1),
+                                 while_printing=lambda: _write_unread(result, partial))
+                else:
+                    _write_unread(result, partial)
                 manifest["files"] = sorted(str(p.relative_to(partial)) for p in partial.rglob("*")
                                            if p.is_file() and p.name != "run_info.json") + ["manifest.json"]
                 manifest["files"] = sorted(set(manifest["files"]))

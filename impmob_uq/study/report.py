@@ -21,6 +21,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -1100,7 +1101,7 @@ def _build_sections(res, plot_dir: Path, quantities, units, n_jobs: int):
 
 
 def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet: bool = True,
-                 pdf: bool = False, n_jobs: int = 1) -> tuple[Path, Path]:
+                 pdf: bool = False, n_jobs: int = 1, while_printing=None) -> tuple[Path, Path]:
     """Make the figures, ``report.md`` and the self-contained ``report.html`` of a study result.
 
     Parameters
@@ -1123,6 +1124,11 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
     n_jobs : int
         Draw the sections' figures in this many worker processes (a folder on disk only); the
         files are the same with any value.
+    while_printing : callable, optional
+        The caller's own work (no arguments), run in a thread while Chromium prints the PDF (a
+        process of its own, which leaves a core idle), or after the documents without a PDF;
+        run exactly once, its exception raised here. The results writer formats the sample
+        designs there: the report does not read them.
 
     Returns
     -------
@@ -1147,6 +1153,8 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
             from .report_load_cases import build_load_cases_report
 
             paths = build_load_cases_report(root, quiet=quiet)
+            if while_printing is not None:
+                while_printing()
             return paths[-1], paths[-2]
     else:
         res = _plots.as_results(results)
@@ -1169,11 +1177,16 @@ def build_report(results, out_dir=None, *, quantities=DEFAULT_QUANTITIES, quiet:
             (tmp / "report.html").write_text(_render_html(title, blocks), encoding="utf-8", newline="\n")
         made_pdf = None
         if pdf:
-            with phase("report: PDF (headless Chromium)", enabled=not quiet):
+            with phase("report: PDF (headless Chromium)", enabled=not quiet), ThreadPoolExecutor(1) as pool:
+                side = pool.submit(while_printing) if while_printing is not None else None
                 made_pdf = html_to_pdf(tmp / "report.html", tmp / "report.pdf")
+                if side is not None:
+                    side.result()
             if made_pdf is None:
                 print("note: report.pdf not made: no Chromium on the PATH (Debian: apt-get install chromium)",
                       file=sys.stderr)
+        elif while_printing is not None:
+            while_printing()
         # everything exists: move into place, the two documents last
         final_plots = root / "plots"
         final_plots.mkdir(exist_ok=True)
