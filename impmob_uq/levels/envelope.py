@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linprog, minimize, minimize_scalar
+from scipy.special import exprel
 
 from impmob_uq.errors import InputError, ShapeError
 from impmob_uq.levels.spec import BreakpointSpec, power_law_area
@@ -254,9 +255,19 @@ class _Problem:
         )
 
     def area(self, xb, y):
+        """Area of the spec (breakpoints ``xb`` [oct], levels ``y`` [dB]) over the data's.
+
+        :func:`~impmob_uq.levels.spec.power_law_area`'s arithmetic, operation for operation, for
+        positive levels (always, from dB) without its general checks: the level solver calls
+        this some 40 times per solve."""
         f = 2.0**xb
         p = 10.0 ** (y / 10.0)
-        return float(power_law_area(f[:-1], f[1:], p[:-1], p[1:]).sum()) / self.reference
+        f1, p1, p2 = f[:-1], p[:-1], p[1:]
+        if not (np.all(p1 > 0) and np.all(p2 > 0)):  # an underflow: the general function
+            return float(power_law_area(f1, f[1:], p1, p2).sum()) / self.reference
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log_f = np.log(f[1:] / f1)
+            return float((p1 * f1 * log_f * exprel(np.log(p2 / p1) + log_f)).sum()) / self.reference
 
     def area_grad(self, xb, y):
         f = 2.0**xb
