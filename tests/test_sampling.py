@@ -292,6 +292,26 @@ def test_csv_round_trip_and_tamper_detection(space, tmp_path):
         SampleDesign.from_csv(path)
 
 
+def test_csv_text_is_pandas_to_csv_character_for_character(space):
+    # the rows are formatted without pandas (2.4x faster on the main study's Sobol' design); the
+    # reference is pandas' to_csv with float_format "%.17g", as the files were written before:
+    # values of every magnitude, signs, -0.0, integer-valued floats, 17 digits that need them
+    d = make_design(space, "saltelli", 8, seed=3)
+    values = np.array(d.values)
+    values[0, :4] = [1e-300, -2.5e300, -0.0, 3.0]
+    values[1, :4] = [0.1, 1 / 3, -7.000000000000001, 123456789012345678.0]
+    object.__setattr__(d, "values", values)
+    frame = d.to_frame()
+    unit = pd.DataFrame(d.unit, columns=[f"u:{n}" for n in d.names], index=frame.index)
+    reference = pd.concat([frame, unit], axis=1).to_csv(float_format="%.17g", lineterminator="\n")
+    text = d.to_csv_text()
+    assert text.endswith(reference) and text[: -len(reference)].count("\n") == 3  # 3 comment lines
+    assert "\n0,1e-300,-2.5000000000000001e+300,-0,3," in text and "\n1,0.10000000000000001,0.33333333333333331," in text
+    values[2, 0] = np.nan  # pandas writes NaN as an empty field: the text goes through pandas
+    reference = pd.concat([d.to_frame(), unit], axis=1).to_csv(float_format="%.17g", lineterminator="\n")
+    assert d.to_csv_text().endswith(reference) and "\n2,," in reference
+
+
 def test_design_arrays_are_read_only(space):
     d = make_design(space, "lhs", 10, seed=1)
     with pytest.raises(ValueError):

@@ -74,11 +74,7 @@ def write_spec(path: Path, spec, note: str) -> Path:
 
 
 def _write_design(design, path: Path) -> Path:
-    tmp = path.with_name(path.name + ".tmp")
-    design.to_csv(tmp)
-    text = tmp.read_text()
-    tmp.unlink()
-    return _write_text(path, text, compress=design.n_samples > LARGE_ROWS)
+    return _write_text(path, design.to_csv_text(), compress=design.n_samples > LARGE_ROWS)
 
 
 def _is_design(result, key: str) -> bool:
