@@ -215,3 +215,26 @@ def test_refine_points_reach_the_runs_reduction(tmp_path):
     path.write_text(text)
     assert _reduction(load_study(path), "monte_carlo").refine_points == 64
     assert _reduction(load_study(QUICK), "monte_carlo").refine_points == 0
+
+
+@pytest.mark.slow  # ~10 s: two runs of the quick study
+def test_refined_study_runs_end_to_end_and_says_so_in_its_manifest(tmp_path):
+    # [frequency] refine_points = 64 on the quick study (200 log points): the run completes with
+    # every design, its manifest records the 64 points per sample (the rms is not the grid's
+    # trapezoid any more), and the sampled rms move while the nominal (not refined) does not
+    from impmob_uq.io.results import read_results, write_results
+    from impmob_uq.study.run import run_study
+
+    text = QUICK.read_text().replace('spacing = "log"\n', 'spacing = "log"\nrefine_points = 64\n', 1)
+    path = tmp_path / "study.toml"
+    path.write_text(text)
+    refined = run_study(load_study(path), quiet=True)
+    plain = run_study(load_study(QUICK), quiet=True)
+    assert refined.manifest["frequency_grid"]["refine_points"] == 64
+    assert "refine_points" not in plain.manifest["frequency_grid"]
+    a, b = refined.tables["rms_statistics"], plain.tables["rms_statistics"]
+    assert not np.allclose(a["mean"].to_numpy(float), b["mean"].to_numpy(float), rtol=1e-9, atol=0)
+    assert np.allclose(a["mean"].to_numpy(float), b["mean"].to_numpy(float), rtol=2e-2)  # a refinement, not another model
+    assert refined.tables["nominal_rms"].equals(plain.tables["nominal_rms"])
+    folder = write_results(refined, tmp_path / "results", report=False, quiet=True)
+    assert read_results(folder).manifest()["frequency_grid"]["refine_points"] == 64

@@ -355,10 +355,14 @@ def _adapt_sobol(study, settings, replicas, ctx, execution, fail_fast, say):
 
 
 def _quadrature_fact(study) -> dict:
-    """``{"quadrature": ...}`` for a rule other than the trapezoid (the default; not written, so
-    that the manifests of trapezoid studies are those from before the key existed)."""
+    """``{"quadrature": ...}`` for a rule other than the trapezoid and ``{"refine_points": E}``
+    with per-sample refinement (the defaults are not written, so that the manifests of studies
+    without them are those from before the keys existed)."""
     q = study.frequency.quadrature
-    return {} if q == "trapezoid" else {"quadrature": q}
+    out = {} if q == "trapezoid" else {"quadrature": q}
+    if study.frequency.refine_points:  # each sample's own points (physics/refine.py): its rms is not the grid's
+        out["refine_points"] = int(study.frequency.refine_points)
+    return out
 
 
 def _manifest(study, designs, runs, notes, replicas=()) -> dict:
