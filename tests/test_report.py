@@ -414,18 +414,30 @@ def test_legends_do_not_cover_data(func, what, tmp_path, monkeypatch):
         assert box.x0 >= frame.x1 - 1, (func.__name__, box, frame)
 
 
-@pytest.mark.parametrize("pdf", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["no-pdf", "pdf"])
-def test_while_printing_runs_once_and_its_error_comes_back(tmp_path, pdf):
+_NO_CHROMIUM = "no Chromium on the PATH (apt-get install chromium; .ci/run installs it)"
+
+
+@pytest.mark.parametrize("case", [
+    "no-pdf",
+    "pdf-without-chromium",
+    pytest.param("pdf", marks=[pytest.mark.slow, pytest.mark.skipif(report.find_chromium() is None,
+                                                                    reason=_NO_CHROMIUM)]),
+])
+def test_while_printing_runs_once_and_its_error_comes_back(tmp_path, monkeypatch, case):
     # the results writer formats the sample designs while Chromium prints (a core is idle then):
-    # the callable runs exactly once, with or without a PDF (and without Chromium), and its
-    # error is raised by build_report, not lost in the thread
-    if pdf and report.find_chromium() is None:
-        pytest.skip("no Chromium on the PATH")
+    # the callable runs exactly once, before the documents are moved into place, with a PDF,
+    # without one, and when a PDF is asked for but no Chromium is found; its error is raised by
+    # build_report, not lost in the thread
+    if case == "pdf-without-chromium":
+        monkeypatch.setattr(report, "find_chromium", lambda: None)
+    pdf = case != "no-pdf"
     folder = tmp_path / "fixture"
     shutil.copytree(FIXTURE, folder)
+    (folder / "report.html").unlink(missing_ok=True)
     calls = []
     build_report(folder, pdf=pdf, while_printing=lambda: calls.append((folder / "report.html").exists()))
-    assert calls == [False]  # before the documents are moved into place
+    assert calls == [False]
+    assert (folder / "report.pdf").is_file() == (case == "pdf")
 
     def fails():
         raise OSError("disk full while writing design_sobol.csv.gz")

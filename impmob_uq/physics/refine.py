@@ -151,7 +151,7 @@ def bisection_points(f_hz, psd, n_points: int, mean_squares=None) -> np.ndarray:
     for i in range(s):
         k = counts[i]
         j = np.repeat(np.arange(m), k)
-        frac = np.concatenate([np.arange(1, c + 1) / (c + 1) for c in k if c]) if e else np.zeros(0)
+        frac = np.concatenate([np.arange(1, c + 1) / (c + 1) for c in k if c])
         out[i] = f[i, j] + (f[i, j + 1] - f[i, j]) * frac
     return out
 
