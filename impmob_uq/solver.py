@@ -642,9 +642,10 @@ def solve(
     grid), with the same arithmetic as a loop of single-sample solves (to 1e-12). It works for
     every unit and input whose frequency dependence is evaluated pointwise: modal carriers,
     effective-mass units, measured apparent masses (interpolated at each sample's points),
-    breakpoint-spec and flat inputs. An acoustic source is refused (InputError: its pressure
-    field is tabulated on one grid). ``mean_square_weights`` then has the shape of ``f_hz``;
-    the response's ``f_hz`` is the 2-D array (its ``grms`` needs a common grid).
+    breakpoint-spec and flat inputs, and an acoustic source (:func:`acoustic_psd` at each
+    sample's points; equal to single-grid solves to 1e-10). ``mean_square_weights`` then has
+    the shape of ``f_hz``; the response's ``f_hz`` is the 2-D array (its ``grms`` needs a
+    common grid).
 
     An acoustic source (a pressure field on ``carrier.surface``) is solved by
     :func:`acoustic_psd` and added to the response to the other sources (uncorrelated load
@@ -665,9 +666,6 @@ def solve(
     """
     per_sample = np.ndim(f_hz) > 1
     if per_sample:
-        if any(s.kind == "acoustic" for s in system.excitation.sources):
-            raise InputError(f"frequency grid: per-sample shape {np.shape(f_hz)} with an acoustic source; expected a "
-                             "1-D common grid (the acoustic field's spectra are solved on one grid)")
         f = check_sample_grids(f_hz, np.broadcast_shapes(system.carrier.batch_shape,
                                                          *[u.batch_shape for u in system.units]))
         use_compiled = False  # the compiled kernel takes a common grid: the numpy path
@@ -826,7 +824,7 @@ def _solve_with_acoustic(system, f, *, keep_transfer, include_free, include_moda
         raise InputError("solve: keep_transfer is not available with an acoustic source (its load is a modal "
                          "cross-spectral matrix, not a source column); use acoustic_psd for the PSDs")
     if check_truncation:
-        _truncation_check(system, f[-1])
+        _truncation_check(system, float(np.max(f)))
     ac = next(s for s in system.excitation.sources if s.kind == "acoustic")
     others = tuple(s for s in system.excitation.sources if s.kind != "acoustic")
     psd_ac = acoustic_psd(system, f, ac, include_free=include_free, include_modal=include_modal)
@@ -880,8 +878,14 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
     modal force), and every coupled output ``y = T a0 Gamma`` (Eqs. 25-28 with A0 -> I) has the
     PSD ``diag(T S_A0 T^H)``. The joint acceptances are tabulated once per surface and field
     (cached); per sample the cost is O(F n^2 p).
+
+    ``f_hz``: a common grid (F,), or per-sample frequencies (*b, E) (:func:`check_sample_grids`;
+    leading axes broadcasting with the batch of the carrier, the units, the source's sound speed
+    and scale; any order within a row): every factor is then evaluated at each sample's own
+    points (pressure PSD, J at k = 2 pi f / c, receptances, apparent masses, the damped
+    residual), the same numbers as each sample solved alone on its own grid (to the rounding of
+    the common grid's low-rank factor of S_Gamma, 1e-12 of its largest eigenvalue).
     """
-    f = check_frequency_grid(f_hz)
     if source is None:
         source = next((s for s in system.excitation.sources if s.kind == "acoustic"), None)
         if source is None:
@@ -890,6 +894,14 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
     surf = car.surface
     if surf is None:
         raise InputError("acoustic_psd: the carrier has no surface data (see docs/acoustic.md)")
+    c = None if source.sound_speed_m_s is None else np.asarray(source.sound_speed_m_s, dtype=float)
+    scale = np.asarray(source.scale, dtype=float)
+    per_sample = np.ndim(f_hz) > 1
+    if per_sample:  # one row of frequencies per sample: (*b, E)
+        f = check_sample_grids(f_hz, np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units],
+                                                         () if c is None else c.shape, scale.shape))
+    else:
+        f = check_frequency_grid(f_hz)
     omega = 2.0 * np.pi * f
     idx = [system.unit_dof_indices(u.name) for u in system.units]
     g_res = car.residual_compliance() if system.use_residual else None
@@ -898,29 +910,29 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
         g_res_factor = residual_damping_factor(omega, car.damping_model, car.damping, car.stiffness_damping_beta_s)
     from .physics.acoustic import acceptance_table
 
-    p_psd = np.asarray(source.psd.asd_at(f), dtype=float)  # Pa^2/Hz
+    p_psd = np.asarray(source.psd.asd_at(f), dtype=float)  # Pa^2/Hz, (F,) or (*b, E)
     fld = source.field
-    c = None if source.sound_speed_m_s is None else np.asarray(source.sound_speed_m_s, dtype=float)
     c_min = fld.sound_speed_m_s if c is None else min(fld.sound_speed_m_s, float(np.min(c)))
-    k_max = 2 * np.pi * f[-1] / c_min
+    k_max = 2 * np.pi * float(np.max(f)) / c_min
     n = car.n_modes
     table = source.acceptance
     if table is None or table.k[-1] < k_max or table.values.shape[1:] != (n, n):
         table = acceptance_table(surf.points_m, surf.area_m2, surf.mode_shapes, fld, k_max, surf.mean_normal)
-    weight = fld.psd_factor * p_psd  # (F,): S_Gamma = weight J (the per-sample scale comes last)
+    weight = fld.psd_factor * p_psd  # (F,) or (*b, E): S_Gamma = weight J (the per-sample scale comes last)
+    c0 = None
     if c is None or c.ndim == 0:
         c0 = fld.sound_speed_m_s if c is None else float(c)
+    if c0 is not None and not per_sample:
         csd = weight[:, None, None] * table.at(2 * np.pi * f / c0)  # (F, n, n), shared by every sample
         segments = _low_rank_segments(csd)
         dense = None
-    else:
-        csd, dense = None, table.dense()
-    scale = np.asarray(source.scale, dtype=float)
+    else:  # per sample: the spline table at one sound speed (as the common grid), else the dense table
+        csd, dense = None, (table if c0 is not None else table.dense())
     lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units],
-                               () if c is None else c.shape, scale.shape)
+                               () if c is None else c.shape, scale.shape, f.shape[:-1])
     S = int(np.prod(lead)) if lead else 1
     p = car.n_dof
-    F = f.size
+    F = f.shape[-1]
 
     def flat(arr, trailing):
         arr = np.asarray(arr)
@@ -931,7 +943,15 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
     phi = flat(car.mode_shapes, (n, p))
     gres = None if g_res is None else flat(g_res, (p, p))
     grf = None if g_res_factor is None else flat(np.asarray(g_res_factor), (F,))
-    c_s = None if dense is None else flat(c, ())
+    c_s = None if dense is None or c0 is not None else flat(c, ())
+    om = flat(omega, (F,)) if per_sample else None  # (S, E): each sample's own points
+    f_s = flat(f, (F,)) if per_sample else None
+    w_s = flat(weight, (F,)) if per_sample else None
+
+    def omega_of(sl):
+        """The angular frequencies of a slice of the samples: (F,) common, (B, E) per sample."""
+        return omega if om is None else om[sl]
+
     def block_of(u):
         """Apparent mass of unit u for a slice of the flattened samples: (B or 1, F, d, d)."""
         d = len(u.reference_dofs)
@@ -939,9 +959,9 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
             arrs = [flat(u.natural_frequency_hz, (u.n_modes,)), flat(u.damping_ratio, (u.n_modes,)),
                     flat(u.participation, (u.n_modes, d)), flat(u.residual_mass, (d, d)),
                     None if u.boundary_stiffness is None else flat(u.boundary_stiffness, (d, d))]
-            return lambda sl: apparent_mass(omega, *[None if a is None else a[sl] for a in arrs])
+            return lambda sl: apparent_mass(omega_of(sl), *[None if a is None else a[sl] for a in arrs])
         full = np.asarray(u.apparent_mass_matrix(omega))
-        if full.ndim == 3:  # unbatched
+        if full.ndim == 3 and not per_sample:  # unbatched
             return lambda sl: full[None]
         full = flat(full, (F, d, d))
         return lambda sl: full[sl]
@@ -958,16 +978,17 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
     n_out = 2 * p + n_modal + (p if include_free else 0) + 2 * n_ref
     div_ref = _ref_divisors(system) if n_ref else None
     out = np.empty((S, F, n_out))
-    per_sample = 16 * F * p * max(n, p) + (0 if dense is None else 8 * F * n * n)
-    block = max(1, int(ACOUSTIC_BLOCK_BYTES // per_sample))
+    per_sample_bytes = 16 * F * p * max(n, p) + (0 if dense is None else 8 * F * n * n)
+    block = max(1, int(ACOUSTIC_BLOCK_BYTES // per_sample_bytes))
     eye = np.broadcast_to(np.eye(p, dtype=complex), (F, p, p))
     for s0 in range(0, S, block):
         sl = slice(s0, min(S, s0 + block))
         nb = sl.stop - sl.start
-        h = modal_receptance(omega, fn[sl], damp[sl], car.damping_model)  # (B, F, n)
-        acc = interface_accelerance(omega, h, phi[sl], None if gres is None else gres[sl],
+        w = omega_of(sl)
+        h = modal_receptance(w, fn[sl], damp[sl], car.damping_model)  # (B, F, n)
+        acc = interface_accelerance(w, h, phi[sl], None if gres is None else gres[sl],
                                     None if grf is None else grf[sl])
-        a0 = -(omega**2)[:, None, None] * np.einsum("bni,bfn->bfin", phi[sl], h)  # (B, F, p, n)
+        a0 = -(w**2)[..., None, None] * np.einsum("bni,bfn->bfin", phi[sl], h)  # (B, F, p, n)
         if dense is None:
             # S_A0 = (a0 L)(a0 L)^H with S_Gamma = L L^H of low rank, one BLAS product per
             # frequency over all samples and DOFs: (F_seg, B p, n) @ (F_seg, n, r_seg)
@@ -980,9 +1001,24 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
                 s_a0[fs] = np.einsum("fbir,fbjr->fbij", yf, yf.conj(), optimize=True)
             s_a0 = np.moveaxis(s_a0, 0, 1)  # (B, F, p, p) free interface acceleration CSD
         else:
-            cs = weight[None, :, None, None] * dense.at(2 * np.pi * f[None, :] / c_s[sl, None])  # (B, F, n, n)
-            y = (a0.real @ cs) + 1j * (a0.imag @ cs) if real_csd else a0 @ cs
-            s_a0 = np.einsum("bfin,bfjn->bfij", y, a0.conj(), optimize=True)  # (B, F, p, p) free accel CSD
+            if per_sample:  # each sample's own k: J at 2 pi f / c (spline at one c, else the dense table)
+                k_s = 2 * np.pi * f_s[sl] / (c0 if c0 is not None else c_s[sl, None])
+                cs = w_s[sl, :, None, None] * dense.at(k_s)  # (B, E, n, n)
+            else:
+                cs = weight[None, :, None, None] * dense.at(2 * np.pi * f[None, :] / c_s[sl, None])  # (B, F, n, n)
+            if per_sample and c0 is not None:
+                # one sound speed: S_Gamma's low-rank factor at each point, as the common grid's (its
+                # eigenvalues below LOW_RANK_TOLERANCE of the largest, and the spline's negative ones, dropped)
+                a0f = a0.reshape(nb * F, p, n)
+                s_a0 = np.empty((nb * F, p, p), dtype=complex)
+                for fs, lf in _low_rank_segments(cs.reshape(nb * F, n, n)):
+                    af = a0f[fs]
+                    yf = (af.real @ lf) + 1j * (af.imag @ lf) if not np.iscomplexobj(lf) else af @ lf
+                    s_a0[fs] = np.einsum("fir,fjr->fij", yf, yf.conj(), optimize=True)
+                s_a0 = s_a0.reshape(nb, F, p, p)
+            else:
+                y = (a0.real @ cs) + 1j * (a0.imag @ cs) if real_csd else a0 @ cs
+                s_a0 = np.einsum("bfin,bfjn->bfij", y, a0.conj(), optimize=True)  # (B, F, p, p) free accel CSD
         if system.units:
             blocks = [blk(sl) for blk in unit_blocks]
             t_force, t_accel, t_unit = constrained_transfer_functions(blocks, idx, atts, acc,
@@ -998,7 +1034,7 @@ def acoustic_psd(system: CoupledSystem, f_hz, source=None, *, include_free: bool
                 norm = np.sqrt(np.sum(ul[sl] ** 2, axis=-1))
                 unit_dir = ul[sl] / np.where(norm > 0, norm, 1.0)[..., None]
                 proj = np.einsum("...nd,...fds->...fns", unit_dir, t_unit[k])
-                hm.append(modal_transmissibility(omega, ufn[sl], uxi[sl])[..., None] * proj)
+                hm.append(modal_transmissibility(w, ufn[sl], uxi[sl])[..., None] * proj)
             lead_m = np.broadcast_shapes(*[x.shape[:-2] for x in hm])
             parts.append(_hsh(np.concatenate([np.broadcast_to(x, lead_m + x.shape[-2:]) for x in hm], axis=-2),
                               s_a0) / div_modal)

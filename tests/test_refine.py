@@ -91,17 +91,35 @@ def test_per_sample_frequencies_bad_input():
         solve(b, _rows(3, 5), check_truncation=False, mean_square_weights=np.ones(5))
 
 
-def test_per_sample_frequencies_with_an_acoustic_source_are_refused():
-    from impmob_uq.model import Excitation, Source
-    from impmob_uq.spectra import FlatSpectrum
+@pytest.mark.slow  # ~4 s: the acoustic study's field on 3 samples, twice
+def test_refined_acoustic_run_equals_single_grid_solves_on_each_samples_union_grid():
+    # the shipped acoustic study (diffuse field + base input; a sound speed, an acoustic level and
+    # a base level per sample) with [frequency] refine_points = 12 on a 60-point common grid,
+    # peak rule: each sample's refined rms from run_design equals the rule applied to that sample
+    # solved alone on the 1-D sorted union of the common grid and its 12 points (the midpoints of
+    # its own worst intervals, bisection_points on its common-grid PSDs): the acoustic path on
+    # per-sample frequencies is the same arithmetic (tests/test_refine_acoustic.py), so to 1e-10
+    from impmob_uq.uq.apply import apply_samples
 
     st = load_study(Path(__file__).resolve().parents[1] / "studies" / "metop_panel_acoustic.toml")
     assert any(s.kind == "acoustic" for s in st.system.excitation.sources)
-    with pytest.raises(InputError, match="acoustic source; expected a 1-D common grid"):
-        solve(st.system, _rows(2, 4, lo=30, hi=1000), check_truncation=False)
-    with pytest.raises(InputError, match=r"\[frequency\] refine_points: 8; expected 0 with an acoustic source"):
-        RunContext(st.system, (), st.f_hz, Reduction(refine_points=8))
-    assert Excitation((Source("base", "z", FlatSpectrum()),)).sources[0].kind == "base"
+    f = np.geomspace(st.frequency.min_hz, st.frequency.max_hz, 60)
+    ctx = RunContext(st.system, st.bindings(), f, Reduction(quadrature="peak", refine_points=12))
+    values = st.space.transform(np.random.default_rng(4).random((3, st.space.dimension)))
+    got = run_design(ctx, values, chunk_size=3, n_jobs=1, progress=False)
+    assert got.rms.shape == (3, len(ctx.channels.names)) and np.all(np.isfinite(got.rms))
+    red = ctx.reduction
+    for i in range(3):
+        one, scale = apply_samples(st.system, ctx.bindings, values[i:i + 1])
+        kw = {"include_free": red.include_free, "include_modal": red.include_modal, "check_truncation": False,
+              "psd_scale": scale}
+        own = bisection_points(f, solve(one, f, **kw).psd, 12)[0]
+        fu = np.sort(np.concatenate([f, own]))
+        ms = union_mean_square(fu[None], solve(one, fu, **kw).psd, "peak")
+        np.testing.assert_allclose(got.rms[i], np.sqrt(ms[0]), rtol=1e-10)
+    off = run_design(RunContext(st.system, st.bindings(), f, Reduction(quadrature="peak")), values, chunk_size=3,
+                     n_jobs=1, progress=False)
+    assert not np.allclose(off.rms, got.rms, rtol=1e-6)  # the 12 points move the rms
 
 
 # ----------------------------------------------------------------------------- refinement

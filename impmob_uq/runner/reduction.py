@@ -82,14 +82,6 @@ class RunContext:
     f_hz: np.ndarray
     reduction: Reduction = field(default_factory=Reduction)
 
-    def __post_init__(self):
-        if getattr(self.reduction, "refine_points", 0) and any(
-                s.kind == "acoustic" for s in self.system.excitation.sources):
-            from ..errors import InputError
-
-            raise InputError(f"[frequency] refine_points: {self.reduction.refine_points}; expected 0 with an acoustic "
-                             "source (its pressure field's spectra are solved on the common grid only)")
-
     @cached_property
     def channels(self) -> Channels:
         """The output channels (built once per context; a worker reuses them for every chunk)."""
