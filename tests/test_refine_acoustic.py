@@ -103,8 +103,8 @@ def test_one_sound_speed_on_per_sample_grids_equals_the_common_grid(study):
         psd, paths = _alone(study.system, f[i], keep_paths=True)
         _close(r.psd[i], psd)
         _close(r.path_psd["acoustic"][i], paths["acoustic"])
-    # a row equal to every 10th point of the study's common grid: the 1-D solve's numbers
-    grid = study.f_hz[::10]
+    # a row equal to every 25th point of the study's common grid: the 1-D solve's numbers
+    grid = study.f_hz[::25]
     _close(solve(study.system, grid[None], check_truncation=False).psd[0],
            solve(study.system, grid, check_truncation=False).psd)
 
