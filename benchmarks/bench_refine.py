@@ -15,8 +15,9 @@ same band. Points count as ``common + E`` (``total``, ``/1200``: the ratio to th
 * ``us/pt``: the refinement's solve (numpy path, per-sample frequencies) per sample and own point,
   against ``us/pt c``, the common grid's (compiled kernel when numba is installed).
 
-``two_dof`` and ``metop_panel_fe`` have no parameters (nominal only), and the acoustic study's
-field is solved on one grid only (refine_points is refused: ``n/a``).
+``two_dof`` and ``metop_panel_fe`` have no parameters (nominal only). The acoustic study's
+fine grid has 16000 points (as bench_adaptive_grid.py: its field costs about 0.1-0.3 ms per
+sample and frequency); its own points are solved by the acoustic path on per-sample frequencies.
 Run:  python benchmarks/bench_refine.py [study ...] [--common 250] [--points 150] [--held 64]
 [--quadrature peak]
 """
@@ -42,6 +43,7 @@ from impmob_uq.solver import solve
 from impmob_uq.study.config import load_study
 
 FINE = 30000
+FINE_ACOUSTIC = 16000
 
 
 def _batch(p):
@@ -50,8 +52,6 @@ def _batch(p):
 
 def study_rows(name, commons=(250,), points=(150,), n_held=64, quadrature="peak"):
     """Rows (dicts) of the table for one study: one per (common, E)."""
-    if "acoustic" in name:
-        return [{"study": name, "common": c, "E": e, "na": True} for c in commons for e in points]
     if name in ("two_dof", "metop_panel_fe/metop_panel_fe"):
         system, _, fr = _other_kind(name)
         held = None
@@ -66,14 +66,14 @@ def study_rows(name, commons=(250,), points=(150,), n_held=64, quadrature="peak"
 
             unit = np.random.default_rng(HELD_SEED).random((n_held, space.dimension))
             held = apply_samples(system, st.bindings(), space.transform(unit))[0]
-    fine = np.geomspace(lo, hi, FINE)
+    fine = np.geomspace(lo, hi, FINE_ACOUSTIC if "acoustic" in name else FINE)
     cases = [("nominal", system)] + ([] if held is None else [("held", held)])
     ref = {k: np.trapezoid(_batch(_solve(s, fine)), fine, axis=-2) for k, s in cases}
     rows = []
     for n in commons:
         f = np.geomspace(lo, hi, n)
         for e in points:
-            out = {"study": name, "common": n, "E": e, "total": n + e, "na": False}
+            out = {"study": name, "common": n, "E": e, "total": n + e}
             for k, s in cases:
                 t = time.perf_counter()
                 p = _batch(solve(s, f, check_truncation=False).psd)
@@ -106,9 +106,6 @@ def main(names=ALL, commons=(250,), points=(150,), n_held=64, quadrature="peak")
     for name in names:
         for r in study_rows(name, commons, points, n_held, quadrature):
             rows.append(r)
-            if r["na"]:
-                print(f"{name:<32} {r['common']:6d} {r['E']:4d}   n/a (acoustic field: one grid)", flush=True)
-                continue
             held = "held" if "held_max" in r else "nominal"
             print(f"{name:<32} {r['common']:6d} {r['E']:4d} {r['total']:5d} {r['total'] / 1200:5.2f} "
                   f"{r.get('held_max', np.nan):8.1e} {r.get('held_p95', np.nan):8.1e} {r[held + '_common']:11.1e} "
