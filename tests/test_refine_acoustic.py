@@ -65,8 +65,8 @@ def test_sampled_acoustic_study_on_per_sample_grids_equals_each_sample_alone(stu
     # the shipped acoustic study (plate with 72 modes, 8 units, diffuse field + base input) with
     # three samples of its parameter space: a sound speed, an acoustic level and a mechanical
     # scale per sample. Rows of 7 unsorted points in 20-2000 Hz. Measured: the acoustic path 0
-    # (same arithmetic), the mechanical path 1e-13 (the common grid's compiled kernel against
-    # the numpy path), the total to 1e-13.
+    # (same arithmetic), the mechanical path and the total up to 2.4e-13 (the common grid's
+    # compiled kernel against the numpy path).
     unit = np.random.default_rng(3).random((3, study.space.dimension))
     values = study.space.transform(unit)
     batch, scale = apply_samples(study.system, study.bindings(), values)
@@ -95,7 +95,8 @@ def test_sampled_acoustic_study_on_per_sample_grids_equals_each_sample_alone(stu
 def test_one_sound_speed_on_per_sample_grids_equals_the_common_grid(study):
     # the study's nominal system (the field's sound speed, 343 m/s: the spline table and the
     # low-rank factor of S_Gamma) unbatched, with three rows of 9 points (rows broadcast with the
-    # empty batch shape): each row equals the common-grid solve on it. Measured 7e-14.
+    # empty batch shape): each row equals the common-grid solve on it. Measured: the acoustic
+    # path 0, the total 3.5e-14, the row of common-grid points 7.2e-14.
     f = _rows(3, 9, seed=8)
     r = solve(study.system, f, check_truncation=False, keep_paths=True)
     assert r.psd.shape[:2] == (3, 9)
@@ -141,7 +142,7 @@ def test_plane_wave_measured_unit_on_feet_and_damped_residual_on_per_sample_grid
     # damped residual r = 1 / (1 + j eta) per sample, an effective-mass unit (modal channels) and
     # a measured unit on two rigidly tied feet (reference-point channels), interpolated at each
     # sample's own points. Each sample equals the common-grid solve of that sample alone.
-    # Measured: 1e-13.
+    # Measured: the acoustic path 0, the total 6.4e-16.
     system = _plane_wave_system()
     assert system.carrier.batch_shape == (2,)
     f = _rows(2, 7, seed=11)
