@@ -578,9 +578,16 @@ def _modal_residual(system, g_res, solve_space):
 def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_request=None, stop_after=None,
                        lead=None):
     """The same quantities from the fused numba kernel (:mod:`impmob_uq.physics.fused`); ``lead``:
-    the batch shape of the carrier and units broadcast (computed when not given)."""
+    the batch shape of the carrier, the units and the grid's leading axes broadcast (computed
+    when not given).
+
+    ``omega`` (F,) is a common grid; (*b, F) is each sample's own frequencies (``solve`` with
+    per-sample ``f_hz``), and then ``psd_request``'s input PSDs (*b, F, n_src) and weights
+    (*b, F) are at those frequencies: all three go to the kernel as (S, ...), or (1, ...) when
+    they are the same for every sample."""
+    F = omega.shape[-1]
     if lead is None:
-        lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in units])
+        lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in units], omega.shape[:-1])
     S = int(np.prod(lead)) if lead else 1
     n, p = car.n_modes, car.n_dof
 
@@ -589,6 +596,23 @@ def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_req
         if arr.ndim == len(trailing):
             return arr[None]
         return np.broadcast_to(arr, lead + trailing).reshape((S,) + trailing)
+
+    def rows(arr, trailing):
+        """A per-sample frequency array (*b, *trailing) as (1 or S, *trailing): (1, ...) when its
+        leading axes hold one row (the same frequencies for every sample); C-contiguous and
+        writable, the kernels' array types of a common grid (a read-only broadcast view would
+        compile, and then load, another specialization of each kernel)."""
+        arr = np.asarray(arr)
+        arr = arr.reshape((1,) + trailing) if arr.size == int(np.prod(trailing)) else flat(arr, trailing)
+        return np.require(arr, requirements=["C", "W"])
+
+    per_sample = omega.ndim > 1
+    if per_sample:
+        omega = rows(omega, (F,))
+        if psd_request is not None:
+            s_in = rows(psd_request.input_psd, (F, psd_request.input_psd.shape[-1]))
+            wts = psd_request.weights
+            psd_request = psd_request._replace(input_psd=s_in, weights=None if wts is None else rows(wts, (F,)))
 
     wn = 2 * np.pi * flat(car.natural_frequency_hz, (n,))
     wn = np.broadcast_to(wn, (S, n))
@@ -605,7 +629,7 @@ def _compiled_transfer(omega, car, exc, g_res, g_res_factor, units, idx, psd_req
     qs = [flat(c[1], (n, p)) for c in cols]
     sq = max(q.shape[0] for q in qs)
     qq = np.stack([np.broadcast_to(q, (sq, n, p)) for q in qs], axis=-1)
-    grf = None if g_res_factor is None else flat(np.asarray(g_res_factor), (len(omega),))
+    grf = None if g_res_factor is None else (rows if per_sample else flat)(np.asarray(g_res_factor), (F,))
     hf, hu, a0, hm, psd, ms = fused_transfer_functions(omega, wn**2, dc1, dc0, pp, gres, qq, rr, list(units), idx,
                                                        psd_request=psd_request, gres_factor=grf,
                                                        **({} if stop_after is None else {"stop_after": stop_after}))
@@ -638,7 +662,7 @@ def solve(
 
     **Per-sample frequencies**: ``f_hz`` of shape (*b, E), one row of E frequencies per sample of
     a batched system (leading axes broadcasting with its batch shape; any order within a row), is
-    solved by the numpy path only (``use_compiled`` is ignored; the compiled kernel takes a common
+    solved by the compiled kernel or the numpy path, chosen as for a 1-D grid (each row its own
     grid), with the same arithmetic as a loop of single-sample solves (to 1e-12). It works for
     every unit and input whose frequency dependence is evaluated pointwise: modal carriers,
     effective-mass units, measured apparent masses (interpolated at each sample's points),
@@ -670,7 +694,6 @@ def solve(
                              "1-D common grid (the acoustic field's spectra are solved on one grid)")
         f = check_sample_grids(f_hz, np.broadcast_shapes(system.carrier.batch_shape,
                                                          *[u.batch_shape for u in system.units]))
-        use_compiled = False  # the compiled kernel takes a common grid: the numpy path
     else:
         f = check_frequency_grid(f_hz)
     scale, wts = _scale_and_weights(psd_scale, mean_square_weights, f.shape)
@@ -703,7 +726,7 @@ def solve(
                                                        residual=residual)
     elif use_compiled and HAVE_FUSED and system.units and _fused_ok(system.units):
         request = None
-        lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units])
+        lead = np.broadcast_shapes(car.batch_shape, *[u.batch_shape for u in system.units], f.shape[:-1])
         in_kernel = scale is None or scale.shape == lead  # the kernel scales a batch of its own shape only
         if not keep_transfer and (exc.coherence is None or len(exc.sources) == 1):
             request = PsdRequest(s_in, *structure.psd_columns(system, idx, include_modal, include_free),

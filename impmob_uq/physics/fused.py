@@ -23,7 +23,11 @@ omega^2 sum h Q as they are, and the elimination works in place on its rows.
 
 The kernels take named bundles of arrays (:class:`CarrierArrays`, :class:`UnitArrays`,
 :class:`Outputs`, :class:`PsdOutputs`), unpacked at the top into the short names of the formulas.
-A leading axis of length S is the sample; length 1 means "the same for every sample".
+A leading axis of length S is the sample; length 1 means "the same for every sample". That holds
+for the frequencies too: ``CarrierArrays.omega`` (S|1, F) is each sample's own F frequencies, in
+any order (per-sample refinement, :mod:`~impmob_uq.physics.refine`), or one common grid (1, F),
+and the input PSDs and mean-square weights follow it; a common grid gives the numbers of a
+per-sample one whose rows are all that grid, bit for bit.
 
 They give the same numbers as the numpy path (:func:`~impmob_uq.physics.coupling.transfer_functions`
 and :func:`~impmob_uq.physics.response.response_psd`; the tests check 1e-12 agreement). Import
@@ -48,7 +52,7 @@ FREQ_BLOCK = 128
 class CarrierArrays(NamedTuple):
     """Carrier side of the kernels (float64, C-contiguous)."""
 
-    omega: np.ndarray  #: (F,) [rad/s]
+    omega: np.ndarray  #: (S|1, F) [rad/s]: each sample's frequencies, or (1, F) one common grid
     wn2: np.ndarray  #: (S, n) omega_n^2 [rad^2/s^2]
     damp_per_omega: np.ndarray  #: (S, n) D_n = damp_per_omega * omega + damp_const (viscous: 2 xi omega_n)
     damp_const: np.ndarray  #: (S, n) (hysteretic: zeta omega_n^2)
@@ -86,13 +90,13 @@ class PsdOutputs(NamedTuple):
     """PSD mode of the symmetric kernel: auto-PSDs straight into the channel columns."""
 
     enabled: bool
-    input_psd: np.ndarray  #: (F, n_src) [SI]
+    input_psd: np.ndarray  #: (S|1, F, n_src) [SI], at each sample's frequencies
     cols: np.ndarray  #: (3, p) int64 channel of each DOF's accel / force / free accel (-1 = none)
     cols_modal: np.ndarray  #: (m,) int64 channel of each unit mode (-1 = none)
     col_scale: np.ndarray  #: (n_channels,) SI -> output unit (1/g0^2 on translation accelerations)
     psd: np.ndarray  #: (S, F, n_channels) float64
     sample_scale: np.ndarray  #: (S,) factor on every PSD of sample s, after col_scale; (0,): none
-    weights: np.ndarray  #: (F,) weights of the mean squares; (0,): none
+    weights: np.ndarray  #: (S|1, F) weights of the mean squares; (1, 0): none
     mean_square: np.ndarray  #: (S, n_channels) sum_f psd[s, f, c] weights[f], in frequency order; (1, 1) unused
 
 
@@ -102,14 +106,16 @@ class PsdRequest(NamedTuple):
     ``sample_scale`` (S,) multiplies every PSD of sample s (after ``col_scale``: the runner's
     excitation-level factor); ``weights`` (F,) asks for the mean squares
     ``sum_f psd[s, f, c] weights[f]``, added in frequency order (numpy's
-    ``np.sum(psd * weights[:, None], axis=-2)``, bit for bit)."""
+    ``np.sum(psd * weights[:, None], axis=-2)``, bit for bit). With per-sample frequencies
+    (omega (S, F)) ``input_psd`` is (S, F, n_src) and ``weights`` (S, F), each sample's at its own
+    frequencies ((1, F, n_src) and (1, F): the same for every sample)."""
 
-    input_psd: np.ndarray  #: (F, n_src) [SI]
+    input_psd: np.ndarray  #: (F, n_src) or (S|1, F, n_src) [SI]
     cols: np.ndarray  #: (3, p) int
     cols_modal: np.ndarray  #: (m,) int
     col_scale: np.ndarray  #: (n_channels,)
     sample_scale: np.ndarray | None = None  #: (S,) or None
-    weights: np.ndarray | None = None  #: (F,) or None
+    weights: np.ndarray | None = None  #: (F,), (S|1, F) or None
 
 
 @numba.njit(cache=True, fastmath=False, boundscheck=False)
@@ -123,7 +129,7 @@ def _kernel(car, units, out, status):  # pragma: no cover - compiled
     hf_out, hu_out, a0_out, hm_out = out
     damped = grf_re.shape[1] > 0
     n_s, n_m = wn2.shape
-    n_f = omega.shape[0]
+    n_f = omega.shape[1]
     p = rr.shape[0]
     n_src = rr.shape[1]
     n_blk = bptr.shape[0] - 1
@@ -141,8 +147,9 @@ def _kernel(car, units, out, status):  # pragma: no cover - compiled
         sp = s if pq.shape[0] > 1 else 0
         sg = s if gres.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
+        so = s if omega.shape[0] > 1 else 0
         for fi in range(n_f):  # Eq. (13): h_n = 1 / (omega_n^2 - omega^2 + j D_n), rows [Re; Im]
-            w = omega[fi]
+            w = omega[so, fi]
             for n in range(n_m):
                 dr = wn2[s, n] - w * w
                 di = dc1[s, n] * w + dc0[s, n]
@@ -153,7 +160,7 @@ def _kernel(car, units, out, status):  # pragma: no cover - compiled
         # columns = upper triangle of sum_n h_n phi_n phi_n^T, then sum_n h_n Q_n
         mod = np.dot(hh, pq[sp])
         for fi in range(n_f):
-            w = omega[fi]
+            w = omega[so, fi]
             w2 = w * w
             gfr = grf_re[sr, fi] if damped else 1.0
             gfi = grf_im[sr, fi] if damped else 0.0
@@ -326,7 +333,7 @@ def _sample(arr: np.ndarray, s: int) -> np.ndarray:
 
 
 def _sample_freqs(arr: np.ndarray, s: int, fi: np.ndarray) -> np.ndarray:
-    """Frequencies ``fi`` of sample ``s`` of an (S|1, F) factor array ((1, 0): no factor)."""
+    """Frequencies ``fi`` of sample ``s`` of an (S|1, F) array (omega, or a factor: (1, 0) = none), as (1, k)."""
     return arr if arr.shape[1] == 0 else np.ascontiguousarray(_sample(arr, s)[:, fi])
 
 
@@ -369,7 +376,9 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
 
     Parameters
     ----------
-    omega : (n_freq,) [rad/s]
+    omega : (n_freq,) or (S or 1, n_freq) [rad/s]
+        One common grid, or each sample's own frequencies (in any order; per-sample refinement);
+        (1, n_freq) is the common grid (n_freq,), bit for bit.
     wn2 : (S, n_modes) carrier omega_n^2 [rad^2/s^2]
     dc1, dc0 : (S, n_modes) damping term D_n = dc1 * omega + dc0 (viscous: dc1 = 2 xi omega_n;
         hysteretic: dc0 = zeta omega_n^2)
@@ -383,7 +392,9 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         Write the auto-PSDs of uncorrelated sources (Eqs. 29-30) straight into the channel
         columns (-1 = not wanted) instead of the transfer functions, each column multiplied by
         its ``col_scale`` (and each sample by ``sample_scale``), and, with ``weights``, their
-        weighted sums over frequency. Only in the symmetric case; else ignored.
+        weighted sums over frequency. Only in the symmetric case; else ignored. Its
+        ``input_psd`` (n_freq, n_src) or (S or 1, n_freq, n_src) and ``weights`` (n_freq,) or
+        (S or 1, n_freq) are at the frequencies of ``omega`` (per sample when it is).
     gres_factor : (S or 1, n_freq) complex or None
         Factor r of the damped residual, ``A_c = -omega^2 (... + r G_res)`` (None: r = 1).
     stop_after : int
@@ -405,7 +416,9 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     from ..errors import SolverError
 
     S = wn2.shape[0]
-    nf = omega.shape[0]
+    omega = np.asarray(omega, float)
+    omega = omega[None] if omega.ndim == 1 else omega  # the kernels take (S|1, F)
+    nf = omega.shape[1]
     p, n_src = rr.shape
     symmetric = bool(use_symmetric and all(len(d) == 1 for d in block_dofs)
                      and sorted(int(d[0]) for d in block_dofs) == list(range(p)))
@@ -429,16 +442,17 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         col_scale = np.ascontiguousarray(psd_request.col_scale, float)
         n_ch = col_scale.shape[0]
         s_scale, wts = psd_request.sample_scale, psd_request.weights
-        pso = PsdOutputs(True, np.ascontiguousarray(psd_request.input_psd, float),
+        s_in = np.asarray(psd_request.input_psd, float)
+        pso = PsdOutputs(True, np.ascontiguousarray(s_in[None] if s_in.ndim == 2 else s_in),
                          np.ascontiguousarray(psd_request.cols, np.int64),
                          np.ascontiguousarray(psd_request.cols_modal, np.int64), col_scale,
                          np.empty((S, nf, n_ch)),  # every column written (0 if not requested)
                          np.zeros(0) if s_scale is None else np.ascontiguousarray(np.asarray(s_scale, float).reshape(S)),
-                         np.zeros(0) if wts is None else np.ascontiguousarray(wts, float),
+                         np.zeros((1, 0)) if wts is None else np.ascontiguousarray(np.asarray(wts, float).reshape(-1, nf)),
                          np.zeros((1, 1)) if wts is None else np.empty((S, n_ch)))
     else:
-        pso = PsdOutputs(False, np.zeros((1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
-                         np.zeros((1, 1, 1)), np.zeros(0), np.zeros(0), np.zeros((1, 1)))
+        pso = PsdOutputs(False, np.zeros((1, 1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
+                         np.zeros((1, 1, 1)), np.zeros(0), np.zeros((1, 0)), np.zeros((1, 1)))
     status = np.array([-1, -1], dtype=np.int64)
     iu, ju = _triu(p)
     pp_tri = pp[..., iu, ju]  # (S|1, n, n_tri)
@@ -447,7 +461,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         grf = np.ones((1, 0), complex)
     else:
         grf = np.asarray(gres_factor, complex)
-    car = CarrierArrays(np.ascontiguousarray(omega, float), np.ascontiguousarray(wn2, float),
+    car = CarrierArrays(np.ascontiguousarray(omega), np.ascontiguousarray(wn2, float),
                         np.ascontiguousarray(dc1, float), np.ascontiguousarray(dc0, float),
                         np.zeros((1, 1, 1)),  # the modal matrix: each kernel's own layout below
                         np.ascontiguousarray(np.real(gres).reshape(gres.shape[0], p * p), float),
@@ -463,7 +477,8 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         for s in redo:  # weak pivots: the pivoted kernel on those frequencies
             fi = np.flatnonzero(weak[s])
             sub_out = Outputs(*(np.empty((1, fi.size) + x.shape[2:], complex) for x in out))
-            sub_car = car._replace(omega=car.omega[fi], wn2=car.wn2[s:s + 1], damp_per_omega=car.damp_per_omega[s:s + 1],
+            sub_car = car._replace(omega=_sample_freqs(car.omega, s, fi), wn2=car.wn2[s:s + 1],
+                                   damp_per_omega=car.damp_per_omega[s:s + 1],
                                    damp_const=car.damp_const[s:s + 1], modal=_sample(car.modal, s),
                                    g_res=_sample(car.g_res, s),
                                    g_res_factor_re=_sample_freqs(car.g_res_factor_re, s, fi),
@@ -476,7 +491,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                 status[1] = fi[status[1]]
                 break
             if psd_mode:  # the PSDs of the redone frequencies (Eqs. 29-30, uncorrelated sources)
-                w = pso.input_psd[fi]  # (k, n_src)
+                w = _sample(pso.input_psd, s)[0, fi]  # (k, n_src)
                 cols, cols_modal, psd = pso.cols, pso.cols_modal, pso.psd
                 o_hf, o_hu, o_a0, o_hm = (np.abs(o[0]) ** 2 for o in sub_out)
                 for i in range(p):
@@ -488,8 +503,8 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
                         psd[s, fi, cols_modal[mm]] = np.sum(o_hm[:, mm] * w, axis=-1) * col_scale[cols_modal[mm]]
                 if pso.sample_scale.shape[0]:
                     psd[s, fi] *= pso.sample_scale[s]
-                if pso.weights.shape[0]:  # the sample's mean squares again, as the kernel adds them
-                    pso.mean_square[s] = np.sum(psd[s] * pso.weights[:, None], axis=0)
+                if pso.weights.shape[1]:  # the sample's mean squares again, as the kernel adds them
+                    pso.mean_square[s] = np.sum(psd[s] * _sample(pso.weights, s)[0][:, None], axis=0)
             else:
                 for x, o in zip(out, sub_out):
                     x[s, fi] = o[0]
@@ -500,7 +515,7 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
             f"singular interface matrix (I + M~ A_c) at sample {int(status[0])}, frequency index {int(status[1])}"
         )
     if psd_mode:
-        return None, None, None, None, pso.psd, (pso.mean_square if pso.weights.shape[0] else None)
+        return None, None, None, None, pso.psd, (pso.mean_square if pso.weights.shape[1] else None)
     return (*out, None, None)
 
 
@@ -602,9 +617,13 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     transfer functions into ``out``: |H_U|^2 = |H_F|^2 / |M~|^2 and the unit modes'
     |T_n H_U|^2 = |T_n|^2 |H_U|^2; the free accelerations' are taken before the elimination
     overwrites A0. ``psd_req.sample_scale`` (S,) multiplies each sample's PSDs after the column
-    scale; with ``psd_req.weights`` (F,) the mean squares ``sum_f psd[s, f, c] w[f]`` are added
-    while the PSDs are stored, in frequency order, one product and one sum per term (no FMA:
-    fastmath is off), which is numpy's ``np.sum(psd * w[:, None], axis=-2)`` bit for bit.
+    scale; with ``psd_req.weights`` (S|1, F) the mean squares ``sum_f psd[s, f, c] w[s, f]`` are
+    added while the PSDs are stored, in frequency order, one product and one sum per term (no FMA:
+    fastmath is off), which is numpy's ``np.sum(psd * w[..., :, None], axis=-2)`` bit for bit.
+
+    Per-sample frequencies: with ``car.omega`` (S, F) the block rows of w^2 and w are refilled
+    for every sample (once for a common grid (1, F)), and with ``psd_req.input_psd``
+    (S, F, n_src) the source PSDs too; everything else reads them as before.
 
     ``stop_after`` (0-6) ends each sample's work after that stage (0 nothing, 1 receptances,
     2 modal sums, 3 free acceleration (the right-hand side, and its outputs), 4 unit apparent
@@ -616,11 +635,13 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     hf_out, hu_out, a0_out, hm_out = out
     psd_mode, s_in, cols, cols_modal, col_scale, psd_out, s_scale, wts, ms_out = psd_req
     scaled = s_scale.shape[0] > 0
-    want_ms = wts.shape[0] > 0
+    want_ms = wts.shape[1] > 0
     damped = grf_re.shape[1] > 0
+    per_f = omega.shape[0] > 1  # each sample's own frequencies (else one common grid)
+    per_in = psd_mode and s_in.shape[0] > 1  # each sample's own input PSDs
     n_s, n_m = wn2.shape
     n_h = pq.shape[2]  # n_m, or n_m + 1 with the residual's column
-    n_f = omega.shape[0]
+    n_f = omega.shape[1]
     p = rr.shape[0]
     n_src = rr.shape[1]
     n_tri = p * (p + 1) // 2
@@ -640,12 +661,9 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                 want_modal = True
     nb = FREQ_BLOCK
     n_blk = (n_f + nb - 1) // nb
-    wo = np.zeros((n_blk, 2 * nb))  # per block: w^2 at [0, m), w at [nb, nb + m); 0 past m
-    for fb in range(n_blk):
-        f0 = fb * nb
-        for q in range(min(nb, n_f - f0)):
-            wo[fb, q] = omega[f0 + q] * omega[f0 + q]
-            wo[fb, nb + q] = omega[f0 + q]
+    # per block: w^2 at [0, m), w at [nb, nb + m); 0 past m (filled per sample below: once for a
+    # common grid, for every sample with per-sample frequencies)
+    wo = np.zeros((n_blk, 2 * nb))
     # one block's receptances (n_h, 2 NB) [Re | Im]; the last block padded with zeros past its m
     # frequencies (w = 0 there), so that every block loop runs over NB
     hh = np.zeros((n_h, 2 * nb))
@@ -661,15 +679,25 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     n_ch = psd_out.shape[2]
     ob = np.zeros((n_ch if psd_mode else 1, nb))  # a block of PSD columns; unrequested ones stay 0
     msb = np.zeros(n_ch if psd_mode else 1)  # the mean squares of one sample, added in frequency order
-    sin_t = np.zeros((n_src, nb * n_blk))  # source PSDs, frequency contiguous, 0 past n_f
-    for j in range(n_src):
-        for fi in range(n_f):
-            sin_t[j, fi] = s_in[fi, j] if psd_mode else 0.0
+    sin_t = np.zeros((n_src, nb * n_blk))  # source PSDs, frequency contiguous, 0 past n_f (filled below)
     for s in range(n_s):
         if stop_after == 0:
             continue
+        if s == 0 or per_f:  # the sample's frequencies (a common grid: once)
+            so = s if per_f else 0
+            for fb in range(n_blk):
+                f0 = fb * nb
+                for q in range(min(nb, n_f - f0)):
+                    wo[fb, q] = omega[so, f0 + q] * omega[so, f0 + q]
+                    wo[fb, nb + q] = omega[so, f0 + q]
+        if psd_mode and (s == 0 or per_in):  # the sample's source PSDs (the same for all: once)
+            si = s if per_in else 0
+            for j in range(n_src):
+                for fi in range(n_f):
+                    sin_t[j, fi] = s_in[si, fi, j]
         sp = s if pq.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
+        sw = s if wts.shape[0] > 1 else 0
         for c in range(msb.shape[0]):
             msb[c] = 0.0
         for fb in range(n_blk):
@@ -876,7 +904,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                         psd_out[s, f0 + q, c] = ob[c, q]
                 if want_ms:  # the weighted sums in frequency order, from the rows just stored (in L1)
                     for q in range(m):
-                        wq = wts[f0 + q]
+                        wq = wts[sw, f0 + q]
                         row = psd_out[s, f0 + q]
                         for c in range(n_ch):  # contiguous: vectorized over the channels
                             msb[c] += row[c] * wq
