@@ -246,3 +246,30 @@ def test_main_study_held_out_samples_per_sample_grids():
     fe = np.random.default_rng(8).permuted(fe, axis=-1)
     w = np.random.default_rng(9).uniform(0.5, 1.5, fe.shape)
     _assert_twins(held, fe, psd_scale=scale, mean_square_weights=w)
+
+
+def test_one_point_per_sample():
+    # E = 1: a block of one frequency per sample (the kernel's smallest partial block)
+    a, _ = _assert_twins(_batch(), _rows(4, 1, seed=13), mean_square_weights=np.full((4, 1), 0.5))
+    assert a.psd.shape[:2] == (4, 1)
+
+
+def test_kernel_shapes_are_checked(monkeypatch):
+    # fused_transfer_functions (the arguments of a valid common-grid solve, caught) with a grid of
+    # neither one row nor one per sample, and with request arrays at other frequencies
+    from impmob_uq.errors import ShapeError
+
+    got = []
+    orig = fused.fused_transfer_functions
+    monkeypatch.setattr(sv, "fused_transfer_functions", lambda *a, **k: got.append((a, k)) or orig(*a, **k))
+    s = _batch(n=3)
+    solve(s, np.geomspace(20.0, 2000.0, 10), check_truncation=False, mean_square_weights=np.ones(10))
+    (args, kw), = got
+    om = 2 * np.pi * _rows(2, 10)
+    with pytest.raises(ShapeError, match=r"omega has shape \(2, 10\); expected \(10,\), \(1, 10\) or \(3, 10\)"):
+        orig(om, *args[1:], **kw)
+    req = kw["psd_request"]
+    with pytest.raises(ShapeError, match=r"PsdRequest.input_psd: shape \(1, 11, 1\); expected \(10, 1\)"):
+        orig(*args, **{**kw, "psd_request": req._replace(input_psd=np.ones((11, 1)))})
+    with pytest.raises(ShapeError, match=r"PsdRequest.weights: shape \(2, 10\); expected \(10,\) or \(1 or 3, 10\)"):
+        orig(*args, **{**kw, "psd_request": req._replace(weights=np.ones((2, 10)))})

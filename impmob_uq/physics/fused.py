@@ -413,12 +413,15 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
     SolverError
         If an interface matrix is singular (names the sample and frequency index).
     """
-    from ..errors import SolverError
+    from ..errors import ShapeError, SolverError
 
     S = wn2.shape[0]
     omega = np.asarray(omega, float)
     omega = omega[None] if omega.ndim == 1 else omega  # the kernels take (S|1, F)
     nf = omega.shape[1]
+    if omega.ndim != 2 or omega.shape[0] not in (1, S):
+        raise ShapeError(f"fused_transfer_functions: omega has shape {omega.shape}; expected ({nf},), (1, {nf}) "
+                         f"or ({S}, {nf}) (one row per sample)")
     p, n_src = rr.shape
     symmetric = bool(use_symmetric and all(len(d) == 1 for d in block_dofs)
                      and sorted(int(d[0]) for d in block_dofs) == list(range(p)))
@@ -443,12 +446,19 @@ def fused_transfer_functions(omega, wn2, dc1, dc0, pp, gres, qq, rr, units, bloc
         n_ch = col_scale.shape[0]
         s_scale, wts = psd_request.sample_scale, psd_request.weights
         s_in = np.asarray(psd_request.input_psd, float)
-        pso = PsdOutputs(True, np.ascontiguousarray(s_in[None] if s_in.ndim == 2 else s_in),
+        s_in = s_in[None] if s_in.ndim == 2 else s_in
+        wts = None if wts is None else np.asarray(wts, float)
+        wts = None if wts is None else (wts[None] if wts.ndim == 1 else wts)
+        for name, x, want in (("input_psd", s_in, (nf, n_src)), ("weights", wts, (nf,))):
+            if x is not None and (x.ndim != len(want) + 1 or x.shape[1:] != want or x.shape[0] not in {1, S}):
+                raise ShapeError(f"PsdRequest.{name}: shape {x.shape}; expected {want} or (1 or {S}, "
+                                 f"{', '.join(map(str, want))}) at the frequencies of omega {omega.shape}")
+        pso = PsdOutputs(True, np.ascontiguousarray(s_in),
                          np.ascontiguousarray(psd_request.cols, np.int64),
                          np.ascontiguousarray(psd_request.cols_modal, np.int64), col_scale,
                          np.empty((S, nf, n_ch)),  # every column written (0 if not requested)
                          np.zeros(0) if s_scale is None else np.ascontiguousarray(np.asarray(s_scale, float).reshape(S)),
-                         np.zeros((1, 0)) if wts is None else np.ascontiguousarray(np.asarray(wts, float).reshape(-1, nf)),
+                         np.zeros((1, 0)) if wts is None else np.ascontiguousarray(wts),
                          np.zeros((1, 1)) if wts is None else np.empty((S, n_ch)))
     else:
         pso = PsdOutputs(False, np.zeros((1, 1, 1)), np.zeros((3, 1), np.int64), np.zeros(1, np.int64), np.ones(1),
