@@ -631,9 +631,12 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     added while the PSDs are stored, in frequency order, one product and one sum per term (no FMA:
     fastmath is off), which is numpy's ``np.sum(psd * w[..., :, None], axis=-2)`` bit for bit.
 
-    Per-sample frequencies: with ``car.omega`` (S, F) the block rows of w^2 and w are refilled
-    for every sample (once for a common grid (1, F)), and with ``psd_req.input_psd``
-    (S, F, n_src) the source PSDs too; everything else reads them as before.
+    Per-sample frequencies: with ``car.omega`` (S, F) the block rows of w^2 and w are laid out
+    before the sample loop for every sample (one row for a common grid (1, F)), and with
+    ``psd_req.input_psd`` (S, F, n_src) the source PSDs too; the loop reads sample s's rows.
+    They take 16 bytes per sample and frequency (8 more per source for the PSDs). Filling
+    them inside the loop instead made LLVM compile the unchanged back substitution worse
+    (0.028-0.033 against 0.019 ms per MetOp sample on the common grid).
 
     ``stop_after`` (0-6) ends each sample's work after that stage (0 nothing, 1 receptances,
     2 modal sums, 3 free acceleration (the right-hand side, and its outputs), 4 unit apparent
@@ -648,7 +651,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     want_ms = wts.shape[1] > 0
     damped = grf_re.shape[1] > 0
     per_f = omega.shape[0] > 1  # each sample's own frequencies (else one common grid)
-    per_in = psd_mode and s_in.shape[0] > 1  # each sample's own input PSDs
+    per_in = psd_mode and s_in.shape[0] > 1  # each sample's own input PSDs (else the same for all)
     n_s, n_m = wn2.shape
     n_h = pq.shape[2]  # n_m, or n_m + 1 with the residual's column
     n_f = omega.shape[1]
@@ -671,9 +674,14 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                 want_modal = True
     nb = FREQ_BLOCK
     n_blk = (n_f + nb - 1) // nb
-    # per block: w^2 at [0, m), w at [nb, nb + m); 0 past m (filled per sample below: once for a
-    # common grid, for every sample with per-sample frequencies)
-    wo = np.zeros((n_blk, 2 * nb))
+    # per sample (one row for a common grid) and block: w^2 at [0, m), w at [nb, nb + m); 0 past m
+    wo = np.zeros((omega.shape[0], n_blk, 2 * nb))
+    for so in range(omega.shape[0]):
+        for fb in range(n_blk):
+            f0 = fb * nb
+            for q in range(min(nb, n_f - f0)):
+                wo[so, fb, q] = omega[so, f0 + q] * omega[so, f0 + q]
+                wo[so, fb, nb + q] = omega[so, f0 + q]
     # one block's receptances (n_h, 2 NB) [Re | Im]; the last block padded with zeros past its m
     # frequencies (w = 0 there), so that every block loop runs over NB
     hh = np.zeros((n_h, 2 * nb))
@@ -689,22 +697,17 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
     n_ch = psd_out.shape[2]
     ob = np.zeros((n_ch if psd_mode else 1, nb))  # a block of PSD columns; unrequested ones stay 0
     msb = np.zeros(n_ch if psd_mode else 1)  # the mean squares of one sample, added in frequency order
-    sin_t = np.zeros((n_src, nb * n_blk))  # source PSDs, frequency contiguous, 0 past n_f (filled below)
+    # source PSDs per sample (one row when the same for all), frequency contiguous, 0 past n_f
+    sin_t = np.zeros((s_in.shape[0] if psd_mode else 1, n_src, nb * n_blk))
+    for si in range(sin_t.shape[0]):
+        for j in range(n_src):
+            for fi in range(n_f):
+                sin_t[si, j, fi] = s_in[si, fi, j] if psd_mode else 0.0
     for s in range(n_s):
         if stop_after == 0:
             continue
-        if s == 0 or per_f:  # the sample's frequencies (a common grid: once)
-            so = s if per_f else 0
-            for fb in range(n_blk):
-                f0 = fb * nb
-                for q in range(min(nb, n_f - f0)):
-                    wo[fb, q] = omega[so, f0 + q] * omega[so, f0 + q]
-                    wo[fb, nb + q] = omega[so, f0 + q]
-        if psd_mode and (s == 0 or per_in):  # the sample's source PSDs (the same for all: once)
-            si = s if per_in else 0
-            for j in range(n_src):
-                for fi in range(n_f):
-                    sin_t[j, fi] = s_in[si, fi, j]
+        so = s if per_f else 0
+        si = s if per_in else 0
         sp = s if pq.shape[0] > 1 else 0
         sr = s if grf_re.shape[0] > 1 else 0
         sw = s if wts.shape[0] > 1 else 0
@@ -713,7 +716,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
         for fb in range(n_blk):
             f0 = fb * nb
             m = min(nb, n_f - f0)
-            w = wo[fb]
+            w = wo[so, fb]
             for n in range(n_m):  # Eq. (13) receptances times w^2, [Re | Im] (0 past n_f: w = 0)
                 a = wn2[s, n]
                 b1 = dc1[s, n]
@@ -767,7 +770,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                             o[q] = 0.0
                         for j in range(n_src):
                             x = src[n_tri + i * n_src + j, c0:c1]
-                            sj = sin_t[j, f0:f0 + nb]
+                            sj = sin_t[si, j, f0:f0 + nb]
                             for q in range(nb):
                                 o[q] += (x[q] * x[q] + x[nb + q] * x[nb + q]) * sj[q]
                         sc = col_scale[cz]
@@ -878,7 +881,7 @@ def _kernel_sym(car, units, out, weak, psd_req, weak_ratio, stop_after):  # prag
                         acc[q] = 0.0
                     for j in range(n_src):
                         d = src[n_tri + i * n_src + j, c0:c1]
-                        sj = sin_t[j, f0:f0 + nb]
+                        sj = sin_t[si, j, f0:f0 + nb]
                         for q in range(nb):
                             acc[q] += (d[q] * d[q] + d[nb + q] * d[nb + q]) * sj[q]
                     ca = cols[0, i]
