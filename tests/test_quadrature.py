@@ -98,17 +98,54 @@ def test_modes_closer_than_the_fit_fall_back_to_the_trapezoid_rule():
     # single-mode fit holds: no correction, the trapezoid rule's number exactly (3.5e-2 off)
     w = np.concatenate([[0.0], np.geomspace(0.01, 100.0, 300)])
     p = np.abs(transfer_functions(w, 0.05, 1.0, 0.02, 0.02).load) ** 2
-    assert mean_square(w, p, quadrature="peak") == mean_square(w, p)
+    # (with the grid's end terms, PEAK_END_TERMS, the PSD's slope at 0 and at 100 times the steps'
+    # squares: 4.3e-13 of the mean square here; without them the trapezoid number exactly)
+    assert mean_square(w, p, quadrature="peak") == pytest.approx(mean_square(w, p), rel=1e-12, abs=0)
+    from impmob_uq.physics import spectral
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(spectral, "PEAK_END_TERMS", False)
+        assert mean_square(w, p, quadrature="peak") == mean_square(w, p)
     assert abs(mean_square(w, p) / mean_square_response(0.05, 1.0, 0.02, 0.02).load - 1) == pytest.approx(
         3.5e-2, rel=0.05)
 
 
-def test_resolved_and_smooth_spectra_get_no_correction(twin):
+def test_resolved_and_smooth_spectra_get_no_correction(twin, monkeypatch):
+    from impmob_uq.physics import spectral
+
     f = np.geomspace(20.0, 2000.0, 3000)  # 0.15 % steps: Q = 50 (1 % half-width) is resolved
     psd = np.stack([transmissibility2(f, 300.0, 50.0), np.full(f.size, 0.01), f**-2.0, np.zeros(f.size)])
+    # no peak gets a model: the only corrections are the grid's end terms (PEAK_END_TERMS) ...
     total, bands = peak_corrections(f, psd, [[100.0, 400.0], [25.0, 26.0]])
-    assert np.all(total == 0.0) and np.all(bands == 0.0)
-    np.testing.assert_array_equal(rms(f, psd, quadrature="peak"), rms(f, psd))
+    assert np.all(bands[:, 0] == 0.0) and np.all(bands[:, 1] == 0.0)  # bands away from the grid's ends
+    monkeypatch.setattr(spectral, "PEAK_END_TERMS", False)
+    total_off, bands_off = peak_corrections(f, psd, [[100.0, 400.0], [25.0, 26.0]])
+    assert np.all(total_off == 0.0) and np.all(bands_off == 0.0)
+    monkeypatch.setattr(spectral, "PEAK_END_TERMS", True)
+    # the constant's slope is zero (rounding: 1e-19 of its 19.8 mean square), zero stays zero
+    assert abs(total[1]) < 1e-15 * 19.8 and total[3] == 0.0
+
+
+def test_grid_end_terms_against_closed_forms(twin):
+    # Euler-Maclaurin: the trapezoid rule errs by h^2/12 (f'(b) - f'(a)) + O(h^4) on a uniform grid.
+    # f^-2 over 20-2000 Hz on 3000 uniform points (exactly 1/20 - 1/2000): 1.83e-4 off, with the end
+    # terms (slopes from each end's three points) 6.7e-7
+    f = np.linspace(20.0, 2000.0, 3000)
+    exact = 1.0 / 20.0 - 1.0 / 2000.0
+    trap = np.trapezoid(f**-2.0, f)
+    assert trap / exact - 1 == pytest.approx(1.83e-4, rel=0.01)
+    assert abs(mean_square(f, f**-2.0, quadrature="peak") / exact - 1) < 1e-6
+    # a resonance cut by the band's end (bus_bdf's case): a mode at 197 Hz, zeta 0.02 (half-width
+    # 3.9 Hz), a 150-200 Hz band on 40 log points (1.47 Hz steps at the top), against quad: the
+    # trapezoid rule is 3.4e-3 low (the cancellation over a whole peak is gone), the rule 6.9e-4
+    g = np.geomspace(150.0, 200.0, 40)
+
+    def mode(x):
+        return 1.0 / ((197.0**2 - x**2) ** 2 + (2 * 0.02 * 197.0 * x) ** 2)
+
+    exact = quad(mode, 150.0, 200.0, points=[197.0], epsabs=0, epsrel=1e-13, limit=200)[0]
+    assert np.trapezoid(mode(g), g) / exact - 1 == pytest.approx(-3.38e-3, rel=0.01)
+    assert abs(mean_square(g, mode(g), quadrature="peak") / exact - 1) < 7e-4
 
 
 def test_band_mean_squares_against_quad(twin):
@@ -205,7 +242,8 @@ def test_compiled_twin_needs_numba(monkeypatch):
     f = np.geomspace(20.0, 2000.0, 10)
     with pytest.raises(InputError, match="use_compiled"):
         peak_corrections(f, np.ones(10), use_compiled=True)
-    assert peak_corrections(f, np.ones(10), use_compiled=False)[0] == 0.0
+    # a constant: no peak, and end terms zero but for rounding (the slope weights sum to zero)
+    assert abs(peak_corrections(f, np.ones(10), use_compiled=False)[0]) < 1e-12
 
 
 def test_bad_quadrature_is_rejected():

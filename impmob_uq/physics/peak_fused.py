@@ -20,6 +20,9 @@ import math
 import numba
 import numpy as np
 
+from impmob_uq.physics import peak_pair
+from impmob_uq.physics.peak_pair import PAIR_GAP
+
 _OPTS = {"cache": True, "fastmath": False, "boundscheck": False, "error_model": "numpy"}
 
 
@@ -175,9 +178,13 @@ def _fit(f, x, q, i, tol, resolved_steps):
     return _fit3(f, x, q, i, tol, resolved_steps)
 
 
+#: the two-mode fit of close maxima (:func:`impmob_uq.physics.peak_pair.fit_pair`), the numpy twin's source compiled
+_fit_pair = numba.njit(**_OPTS)(peak_pair.fit_pair)
+
+
 @numba.njit(**_OPTS)
 def peak_corrections_rows(f, q, edge_k, edge_tau, edge_f, tol, resolved_steps, window_half_widths,
-                          window_intervals, tail_terms, total, band_edge):
+                          window_intervals, tail_terms, end_terms, total, band_edge):
     """Corrections of the rows ``q[a, :, b]`` ((A, n, B), any strides) on the grid ``f`` (n,),
     written into ``total`` (A, B) and, per band edge, ``band_edge`` (A, B, E): the correction
     from ``f[0]`` to edge e, whose interval is ``edge_k[e]`` at fraction ``edge_tau[e]`` (E may
@@ -188,17 +195,26 @@ def peak_corrections_rows(f, q, edge_k, edge_tau, edge_f, tol, resolved_steps, w
     cum = np.empty(2 * half + 2)
     val = np.empty(2 * half + 2)
     row = np.empty(n)
+    mx = np.empty(n, dtype=np.int64)
+    mk = np.empty(n, dtype=np.bool_)
+    mc = np.empty(n, dtype=np.complex128)
+    mz = np.empty(n, dtype=np.complex128)
+    mp = np.empty(n, dtype=np.bool_)
+    mk2 = np.empty(n, dtype=np.bool_)
+    mc2 = np.empty(n, dtype=np.complex128)
+    mz2 = np.empty(n, dtype=np.complex128)
     for ra in range(n_a):
         for rb in range(n_b):
             _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, window_half_widths,
-                 half, tail_terms, total, band_edge, cum, val)
+                 half, tail_terms, end_terms, total, band_edge, cum, val, mx, mk, mc, mz, mp, mk2, mc2, mz2)
 
 
 @numba.njit(**_OPTS)
 def _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, window_half_widths,
-         half, tail_terms, total, band_edge, cum, val):
+         half, tail_terms, end_terms, total, band_edge, cum, val, mx, mk, mc, mz, mp, mk2, mc2, mz2):
     """The corrections of row ``q[ra, :, rb]`` (copied into ``row``); ``cum`` and ``val`` are
-    scratch of ``2 half + 2``."""
+    scratch of ``2 half + 2``, ``mx``, ``mk``, ``mc``, ``mz``, ``mp``, ``mk2``, ``mc2``, ``mz2`` of n (the
+    maxima, their models, in a pair, a second mode under one maximum)."""
     n = f.size
     n_edges = edge_k.size
     for i in range(n):
@@ -208,6 +224,8 @@ def _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, wi
         band_edge[ra, rb, e] = 0.0
     if n < 3:
         return
+    # the sampled maxima in order, their single fits, then the pairs (the numpy twin's _fit_pairs)
+    n_max = 0
     for i in range(n):
         qi = row[i]
         if not (qi > 0):
@@ -221,8 +239,56 @@ def _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, wi
         if not is_max:
             continue
         ok, c, z = _fit(f, x, row, i, tol, resolved_steps)
-        if not ok:
+        mx[n_max] = i
+        mk[n_max] = ok
+        mc[n_max] = c
+        mz[n_max] = z
+        mp[n_max] = False
+        mk2[n_max] = False
+        n_max += 1
+    taken = -1
+    for k in range(n_max - 1):
+        gap = mx[k + 1] - mx[k]
+        if k <= taken or gap < 2 or gap > PAIR_GAP or (mk[k] and mk[k + 1]):
             continue
+        ok, keep_i, c_i, z_i, keep_j, c_j, z_j = _fit_pair(f, x, row, mx[k], mx[k + 1], tol, resolved_steps)
+        if ok:
+            mk[k] = keep_i
+            mc[k] = c_i
+            mz[k] = z_i
+            mk[k + 1] = keep_j
+            mc[k + 1] = c_j
+            mz[k + 1] = z_j
+            mp[k] = True
+            mp[k + 1] = True
+            taken = k + 1
+    for k in range(n_max):  # two modes under one maximum
+        if mk[k] or mp[k]:
+            continue
+        ok, keep_i, c_i, z_i, keep_j, c_j, z_j = _fit_pair(f, x, row, mx[k], mx[k], tol, resolved_steps)
+        if ok:
+            mk[k] = keep_i
+            mc[k] = c_i
+            mz[k] = z_i
+            mk2[k] = keep_j
+            mc2[k] = c_j
+            mz2[k] = z_j
+    # the remainder at the grid's three end points: the PSD less the models whose run reaches that end
+    ra0, ra1, ra2 = row[0], row[1], row[2]
+    rb0, rb1, rb2 = row[n - 3], row[n - 2], row[n - 1]
+    for mm in range(2 * n_max):  # each maximum's model, then its second mode's
+        m = mm // 2
+        if mm % 2 == 0:
+            if not mk[m]:
+                continue
+            c = mc[m]
+            z = mz[m]
+        else:
+            if not mk2[m]:
+                continue
+            c = mc2[m]
+            z = mz2[m]
+        i = mx[m]
         cr, ci, zr, zi = c.real, c.imag, z.real, z.imag
         f0 = math.sqrt(zr)
         reach = window_half_widths * (zi / (2.0 * f0))
@@ -238,6 +304,14 @@ def _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, wi
                 j1 = k
         if j0 < 0:
             continue
+        if j0 == 0:
+            ra0 -= _value(f[0], cr, ci, zr, zi)
+            ra1 -= _value(f[1], cr, ci, zr, zi)
+            ra2 -= _value(f[2], cr, ci, zr, zi)
+        if j1 + 1 == n - 1:
+            rb0 -= _value(f[n - 3], cr, ci, zr, zi)
+            rb1 -= _value(f[n - 2], cr, ci, zr, zi)
+            rb2 -= _value(f[n - 1], cr, ci, zr, zi)
         # the model on the run's points, then its trapezoid sums, cumulative and in order:
         # cum[k - j0] over the intervals j0..k-1
         for k in range(j0, j1 + 2):
@@ -268,3 +342,26 @@ def _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, wi
                 t_k = cum[local + 1] - cum[local]
                 cum_k = cum[local]
                 band_edge[ra, rb, e] += _antiderivative(edge_f[e], c, w) - g_a - cum_k - tau * t_k + tail_a
+    if end_terms:  # the grid's own ends (the numpy twin's _end_terms)
+        x0, x1, x2 = f[0], f[1], f[2]
+        at = x0
+        slope = ((2.0 * at - x1 - x2) / ((x0 - x1) * (x0 - x2)) * ra0
+                 + (2.0 * at - x0 - x2) / ((x1 - x0) * (x1 - x2)) * ra1
+                 + (2.0 * at - x0 - x1) / ((x2 - x0) * (x2 - x1)) * ra2)
+        h = f[1] - f[0]
+        end_a = 1.0 * (h * h / 12.0) * slope
+        x0, x1, x2 = f[n - 3], f[n - 2], f[n - 1]
+        at = x2
+        slope = ((2.0 * at - x1 - x2) / ((x0 - x1) * (x0 - x2)) * rb0
+                 + (2.0 * at - x0 - x2) / ((x1 - x0) * (x1 - x2)) * rb1
+                 + (2.0 * at - x0 - x1) / ((x2 - x0) * (x2 - x1)) * rb2)
+        h = f[n - 1] - f[n - 2]
+        end_b = -1.0 * (h * h / 12.0) * slope
+        total[ra, rb] = total[ra, rb] + end_a + end_b
+        for e in range(n_edges):
+            k = edge_k[e]
+            tau = edge_tau[e]
+            if k > 0 or tau > 0:
+                band_edge[ra, rb, e] += end_a
+            if k == n - 2 and tau >= 1.0:
+                band_edge[ra, rb, e] += end_b

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impmob_uq.errors import InputError, ShapeError
+from impmob_uq.physics.peak_pair import PAIR_GAP, fit_pair
 
 try:
     from impmob_uq.physics import peak_fused as _peak_fused
@@ -287,6 +288,13 @@ PEAK_WINDOW_HALF_WIDTHS = 50.0
 #: half-widths Miles on 80 points is off by 1.4, at 25 by 6.8e-4)
 PEAK_WINDOW_INTERVALS = 12
 PEAK_TAIL_TERMS = True
+#: the Euler-Maclaurin end terms of the grid's own ends, ``-h**2 / 12 r'`` at the top and
+#: ``+h**2 / 12 r'`` at the bottom, with ``r`` the remainder (the PSD less the models whose run
+#: reaches that end) and ``r'`` the slope of the quadratic through the end's three points: a
+#: resonance cut by the band's end (bus_bdf: a mode at 197 Hz of a 200 Hz band, half-width 3 Hz on
+#: 1.3 Hz steps) leaves the trapezoid rule 2e-3 of the mean square, which the cancellation over a
+#: whole peak removes and a cut one keeps
+PEAK_END_TERMS = True
 
 
 def _fit_peaks(f, q):
@@ -377,7 +385,80 @@ def _fit_peaks(f, q):
     c = np.where(ok5, c5, c3)  # the five-point fit where it holds, else the three-point one
     z = np.where(ok5, z5, z3)
     keep = ok3 | ok5
+    row, centre, keep, c, z = _fit_pairs(f, x, q, row, centre, keep, c, z)
     return row[keep], centre[keep], c[keep], z[keep]
+
+
+def _end_slope_weights(f, top: bool):
+    """Weights of the slope at the grid's end (top: at f[-1]) of the quadratic through its three
+    end points, ``slope = w0 y0 + w1 y1 + w2 y2``."""
+    x0, x1, x2 = (f[-3], f[-2], f[-1]) if top else (f[0], f[1], f[2])
+    at = x2 if top else x0
+    return ((2.0 * at - x1 - x2) / ((x0 - x1) * (x0 - x2)), (2.0 * at - x0 - x2) / ((x1 - x0) * (x1 - x2)),
+            (2.0 * at - x0 - x1) / ((x2 - x0) * (x2 - x1)))
+
+
+def _end_terms(f, q, row, c, z, has, ja, jb):
+    """The Euler-Maclaurin end terms of the grid's ends (:data:`PEAK_END_TERMS`) per row: ``(bottom,
+    top)``, each (M,). The remainder at an end's three points is the PSD less the models whose run
+    reaches that end (subtracted peak by peak in order, as the compiled twin does)."""
+    n = f.size
+    out = []
+    for top in (False, True):
+        pts = np.arange(n - 3, n) if top else np.arange(3)
+        reach = has & ((jb == n - 1) if top else (ja == 0))
+        r = q[:, pts].copy()
+        if np.any(reach):
+            with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+                np.subtract.at(r, row[reach], _pole_value(f[pts][None, :], c[reach, None], z[reach, None]))
+        w0, w1, w2 = _end_slope_weights(f, top)
+        slope = w0 * r[:, 0] + w1 * r[:, 1] + w2 * r[:, 2]
+        h = (f[-1] - f[-2]) if top else (f[1] - f[0])
+        out.append((-1.0 if top else 1.0) * (h * h / 12.0) * slope)
+    return out[0], out[1]
+
+
+def _fit_pairs(f, x, q, row, centre, keep, c, z):
+    """Two-mode models (:func:`~impmob_uq.physics.peak_pair.fit_pair`) where single fits fail:
+
+    1. consecutive maxima of a row at most :data:`~impmob_uq.physics.peak_pair.PAIR_GAP` intervals
+       apart where either single fit failed, left to right (a maximum joins one pair at most): an
+       accepted pair replaces both models;
+    2. a maximum still without a model and in no pair: two modes under it (its second mode, if
+       kept, is a new entry right after it).
+
+    Returns ``(row, centre, keep, c, z)``, in the order in which the compiled twin sums the
+    corrections.
+    """
+    gap = np.diff(centre)
+    cand = np.flatnonzero((row[1:] == row[:-1]) & (gap >= 2) & (gap <= PAIR_GAP) & ~(keep[1:] & keep[:-1]))
+    paired = np.zeros(centre.size, bool)
+    taken = -1
+    for k in cand:
+        if k <= taken:  # its first maximum closes the pair before
+            continue
+        ok, keep_i, c_i, z_i, keep_j, c_j, z_j = fit_pair(f, x, q[row[k]], centre[k], centre[k + 1],
+                                                          PEAK_FIT_TOLERANCE, PEAK_RESOLVED_STEPS)
+        if ok:
+            keep[k], c[k], z[k] = keep_i, c_i, z_i
+            keep[k + 1], c[k + 1], z[k + 1] = keep_j, c_j, z_j
+            paired[k] = paired[k + 1] = True
+            taken = k + 1
+    second = []
+    for k in np.flatnonzero(~keep & ~paired):
+        ok, keep_i, c_i, z_i, keep_j, c_j, z_j = fit_pair(f, x, q[row[k]], centre[k], centre[k],
+                                                          PEAK_FIT_TOLERANCE, PEAK_RESOLVED_STEPS)
+        if ok:
+            keep[k], c[k], z[k] = keep_i, c_i, z_i
+            if keep_j:
+                second.append((k + 1, c_j, z_j))
+    if second:
+        at = np.array([k for k, _, _ in second])
+        row, centre = np.insert(row, at, row[at - 1]), np.insert(centre, at, centre[at - 1])
+        keep = np.insert(keep, at, True)
+        c = np.insert(c, at, [v for _, v, _ in second])
+        z = np.insert(z, at, [v for _, _, v in second])
+    return row, centre, keep, c, z
 
 
 def _ldl4(a00, a01, a02, a03, a11, a12, a13, a22, a23, a33, b0, b1, b2, b3):
@@ -536,7 +617,7 @@ def _peak_compiled(f, q3, e):
     _peak_fused.peak_corrections_rows(
         np.ascontiguousarray(f), q3, k.astype(np.int64), tau, flat,
         PEAK_FIT_TOLERANCE, PEAK_RESOLVED_STEPS, PEAK_WINDOW_HALF_WIDTHS, PEAK_WINDOW_INTERVALS,
-        PEAK_TAIL_TERMS, total, at)
+        PEAK_TAIL_TERMS, PEAK_END_TERMS, total, at)
     if e is None:
         return total, None
     return total, at[..., 1::2] - at[..., 0::2]
@@ -581,6 +662,10 @@ def _peak_block(f, q, e):
             tail_a = np.zeros(centre.size)
     total = np.zeros(m)
     np.add.at(total, row, corr)  # the peaks in order, row by row
+    end_a = end_b = None
+    if PEAK_END_TERMS and n >= 3:
+        end_a, end_b = _end_terms(f, q, row, c, z, has, centre - half + first, centre - half + first + count)
+        total = total + end_a + end_b
     if e is None:
         return total, None
     cum = np.concatenate([np.zeros((centre.size, 1)), np.cumsum(trap, axis=1)], axis=1)  # (K, 2J + 1)
@@ -591,6 +676,11 @@ def _peak_block(f, q, e):
         k = int(np.clip(np.searchsorted(f, edge, side="right") - 1, 0, n - 2))
         tau = (edge - f[k]) / (f[k + 1] - f[k])
         out = np.zeros(m)
+        if end_a is not None:  # the grid's end terms: the bottom one from any edge above f[0], the top one at f[-1]
+            if k > 0 or tau > 0:
+                out = out + end_a
+            if k == n - 2 and tau >= 1.0:
+                out = out + end_b
         done = has & ((k > j1) | ((k == j1) & (tau >= 1.0)))
         np.add.at(out, row[done], corr[done])
         part = np.flatnonzero(has & ~done & (k >= j0))  # the edge inside the run
