@@ -12,12 +12,15 @@ same band. Points count as ``common + E`` (``total``, ``/1200``: the ratio to th
   nothing else (the refinement has no sizing step: every sample is held out);
 * ``common only``: the same common grid without the refinement (largest error);
 * ``nominal``: the nominal system's error with the refinement;
-* ``us/pt``: the refinement's solve (numpy path, per-sample frequencies) per sample and own point,
+* ``us/pt``: the refinement's solve (per-sample frequencies: the compiled kernel where the common
+  grid's is, else numpy or the acoustic path) per sample and own point,
   against ``us/pt c``, the common grid's (compiled kernel when numba is installed).
 
 ``two_dof`` and ``metop_panel_fe`` have no parameters (nominal only). The acoustic study's
 fine grid has 16000 points (as bench_adaptive_grid.py: its field costs about 0.1-0.3 ms per
 sample and frequency); its own points are solved by the acoustic path on per-sample frequencies.
+With metop_panel_equipment, rows on its measured unit follow (:func:`measured_rows`): the
+refinement with the noise-free model on the same lines, and the 1 % noise's own scatter.
 Run:  python benchmarks/bench_refine.py [study ...] [--common 250] [--points 150] [--held 64]
 [--quadrature peak]
 """
@@ -99,6 +102,60 @@ def study_rows(name, commons=(250,), points=(150,), n_held=64, quadrature="peak"
     return rows
 
 
+def measured_rows(commons=(250,), points=(150,), n_held=64, quadrature="peak"):
+    """metop_panel_equipment's SSPA-A is measured (synthetic: its Table 2 model with 1 % complex
+    noise per line, studies/equipment/make_sspa_base_drive.py). Against the same fine grid, rows of
+    the refinement with the unit's data replaced by the noise-free model on the same 2400 lines,
+    and the data's own scatter: the fine-grid rms of the shipped data and of two other 1 % noise
+    draws against the noise-free data's, and the issue's 1200-point log trapezoid on the shipped
+    data against its fine grid."""
+    import dataclasses
+
+    from bench_adaptive_grid import HELD_SEED
+    from impmob_uq.physics.impedance import apparent_mass
+    from impmob_uq.uq.apply import apply_samples
+
+    sys.path.insert(0, str(STUDIES / "equipment"))
+    import make_sspa_base_drive as gen
+
+    st = load_study(STUDIES / "metop_panel_equipment.toml")
+    unit = np.random.default_rng(HELD_SEED).random((n_held, st.space.dimension))
+    clean = apparent_mass(2 * np.pi * gen.F_HZ, np.array([gen.FN_HZ]), np.array([0.5 / gen.Q]),
+                          np.sqrt([[gen.M_EFF_KG]]), np.array([[gen.TOTAL_KG - gen.M_EFF_KG]]))
+    measured = next(u for u in st.system.units if not hasattr(u, "natural_frequency_hz"))
+
+    def held_with(mass):
+        units = tuple(dataclasses.replace(u, apparent_mass=mass) if u is measured else u for u in st.system.units)
+        return apply_samples(dataclasses.replace(st.system, units=units), st.bindings(), st.space.transform(unit))[0]
+
+    lo, hi = st.frequency.min_hz, st.frequency.max_hz
+    fine = np.geomspace(lo, hi, FINE)
+    data = {"shipped data": measured.apparent_mass, "noise-free": clean}
+    for seed in (1, 2):
+        rng = np.random.default_rng(seed)
+        data[f"noise seed {seed}"] = clean * (1 + 0.01 * (rng.normal(size=clean.shape)
+                                                          + 1j * rng.normal(size=clean.shape)) / np.sqrt(2))
+    held = {k: held_with(m) for k, m in data.items()}
+    ref = {k: np.trapezoid(_batch(_solve(h, fine)), fine, axis=-2) for k, h in held.items()}
+    out = []
+    for n in commons:
+        f = np.geomspace(lo, hi, n)
+        for e in points:
+            h = held["noise-free"]
+            p = _batch(solve(h, f, check_truncation=False).psd)
+            ms = refine(f, p, lambda fe: _batch(solve(h, fe, check_truncation=False).psd), e, quadrature=quadrature)[0]
+            err = np.max(np.abs(np.sqrt(ms / ref["noise-free"]) - 1), axis=-1)
+            out.append((f"noise-free SSPA-A, {n} + {e}: refined vs its fine grid", err))
+    f = np.geomspace(lo, hi, 1200)
+    ms = np.trapezoid(_batch(solve(held["shipped data"], f, check_truncation=False).psd), f, axis=-2)
+    out.append(("shipped data, 1200-point log trapezoid vs its fine grid",
+                np.max(np.abs(np.sqrt(ms / ref["shipped data"]) - 1), axis=-1)))
+    for k in ("shipped data", "noise seed 1", "noise seed 2"):
+        out.append((f"{k}: fine-grid rms vs the noise-free data's", np.max(np.abs(np.sqrt(ref[k] / ref["noise-free"]) - 1),
+                                                                            axis=-1)))
+    return out
+
+
 def main(names=ALL, commons=(250,), points=(150,), n_held=64, quadrature="peak"):
     print(f"{'study':<32} {'common':>6} {'E':>4} {'total':>5} {'/1200':>5} {'held max':>8} {'held p95':>8} "
           f"{'common only':>11} {'nominal':>8} {'us/pt':>6} {'us/pt c':>7}", flush=True)
@@ -110,6 +167,10 @@ def main(names=ALL, commons=(250,), points=(150,), n_held=64, quadrature="peak")
             print(f"{name:<32} {r['common']:6d} {r['E']:4d} {r['total']:5d} {r['total'] / 1200:5.2f} "
                   f"{r.get('held_max', np.nan):8.1e} {r.get('held_p95', np.nan):8.1e} {r[held + '_common']:11.1e} "
                   f"{r['nominal_max']:8.1e} {r['us_pt']:6.1f} {r['us_pt_common']:7.1f}", flush=True)
+        if name == "metop_panel_equipment":
+            print("  measured unit SSPA-A (1 % noise per line): held-out samples, largest / 95th percentile")
+            for label, err in measured_rows(commons, points, n_held, quadrature):
+                print(f"    {label:<62} {err.max():8.1e} {np.quantile(err, 0.95):8.1e}", flush=True)
     return rows
 
 

@@ -26,13 +26,13 @@ solve per chunk):
 
 Measured (``benchmarks/bench_refine.py``: a 250-point log grid + E = 150, the peak rule, 64
 held-out samples against 30000 points): within 1e-3 on quick, metop_panel_uq (6.5e-4),
-metop_panel_uq_plate, metop_panel_fe and two_dof; bus_bdf misses with 3.7e-3 on one sample (two
-modes 1.2 Hz apart that neither the peak rule fits nor one bisection resolves; 300 + 150: 7.3e-4);
-metop_panel_equipment's noisy measured data stay at 1.7e-2.
+metop_panel_uq_plate, bus_bdf (9.7e-4, with the peak rule's two-mode fits and end terms),
+metop_panel_acoustic (6.5e-4), metop_panel_fe and two_dof; metop_panel_equipment's measured data
+(1 % noise per line) stay at 1.7e-2, within 8.5e-4 with its noise-free model on the same lines.
 
 Every number of a sample depends on that sample's rows only (no chunk or n_jobs dependence):
 the solver is called with per-sample frequencies (:func:`impmob_uq.solver.solve` with an (S, E)
-grid, its numpy path). Only the rms is refined: band mean squares and kept PSDs stay on the
+grid). Only the rms is refined: band mean squares and kept PSDs stay on the
 common grid. Pure numerics: the response comes from a callable (:func:`refine`), so this
 layer needs no solver.
 """

@@ -524,6 +524,11 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1, *, use_compiled=None):
     * else (at the grid's ends, or when (a) does not fit) through the three points around it,
       ``1 / psd`` quadratic in ``f**2``, checked at the points two away;
 
+    * where those fail, two modes together (:func:`~impmob_uq.physics.peak_pair.fit_pair`): two
+      sampled maxima at most :data:`~impmob_uq.physics.peak_pair.PAIR_GAP` intervals apart, or one
+      maximum over two modes, by a quartic over a cubic in ``f**2`` (exactly two viscous modes and
+      their interference), kept when it reproduces its window and two points beyond each side;
+
     a fit is kept when it reproduces those points within :data:`PEAK_FIT_TOLERANCE` and its pole
     is complex with ``sqrt(Re z)`` between the maximum's neighbours (a sampled maximum brackets
     the peak; at a grid end, within two steps beyond it); a peak whose half-width exceeds :data:`PEAK_RESOLVED_STEPS`
@@ -533,7 +538,8 @@ def peak_corrections(f_hz, psd, edges_hz=None, axis=-1, *, use_compiled=None):
     side; beyond, where ``L`` is smooth on the grid, the Euler-Maclaurin end terms
     ``h**2 / 12 L'``): the trapezoid rule's own error on the model, so that the rule is exact for a single
     mode's ``|H|**2`` on any grid and the remainder ``psd - sum of L`` is left to the trapezoid
-    rule. A band edge inside an interval takes the interval's exact part inside the band minus its
+    rule; the grid's own ends add the Euler-Maclaurin end terms of that remainder
+    (:data:`PEAK_END_TERMS`). A band edge inside an interval takes the interval's exact part inside the band minus its
     trapezoid sum times the fraction the trapezoid rule gives the band (:func:`band_weights`).
 
     Every number of a row (one sample and channel) depends on that row only. Two twins compute

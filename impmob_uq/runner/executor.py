@@ -58,7 +58,7 @@ def _solve_rows(ctx: RunContext, values: np.ndarray):
 
     With ``refine_points = E > 0``: the mean squares are each sample's on the union of the grid and
     E points of its own, by the reduction's rule (:func:`impmob_uq.physics.refine.refine`; one more
-    solve of the batch with per-sample frequencies, the solver's numpy path)."""
+    solve of the batch with per-sample frequencies)."""
     batch, scale = apply_samples(ctx.system, ctx.bindings, values)
     red = ctx.reduction
     w = spectral_weights(np.asarray(ctx.f_hz, float), red.band_edges_hz)[0]
