@@ -92,7 +92,10 @@ def interval_errors(f_hz, psd, mean_squares=None) -> np.ndarray:
     """
     p = np.asarray(psd, dtype=float)
     s, n = p.shape[:2]
-    f = _rows_grid(f_hz, s)
+    f = np.asarray(f_hz, dtype=float)
+    if f.ndim == 2 and f.shape[0] > 1 and f.strides[0] == 0:
+        f = f[:1]  # one grid broadcast over the samples: its weights once (the same numbers)
+    f = f[None] if f.ndim == 1 else f
     h = np.diff(f, axis=-1)
     trap = 0.5 * h[..., None] * (p[:, 1:] + p[:, :-1])
     if mean_squares is None:
@@ -147,13 +150,15 @@ def bisection_points(f_hz, psd, n_points: int, mean_squares=None) -> np.ndarray:
     counts += full
     rows = np.arange(s)[:, None]
     counts[rows, order[:, :rest]] += 1
-    out = np.empty((s, e))
-    for i in range(s):
-        k = counts[i]
-        j = np.repeat(np.arange(m), k)
-        frac = np.concatenate([np.arange(1, c + 1) / (c + 1) for c in k if c])
-        out[i] = f[i, j] + (f[i, j + 1] - f[i, j]) * frac
-    return out
+    # every row has e points, interval by interval: point r (1..c) of an interval given c points sits
+    # at fraction r / (c + 1)
+    flat = counts.ravel()
+    j = np.repeat(np.tile(np.arange(m), s), flat).reshape(s, e)
+    start = np.cumsum(flat) - flat
+    c = np.repeat(flat, flat)
+    r = np.arange(s * e) - np.repeat(start, flat) + 1
+    frac = (r / (c + 1)).reshape(s, e)
+    return f[rows, j] + (f[rows, j + 1] - f[rows, j]) * frac
 
 
 def merge_grids(f_hz, psd, f_extra, psd_extra):
