@@ -38,14 +38,6 @@ CASES = [
 ]
 
 
-@pytest.fixture(params=["numpy", "compiled"])
-def twin(request, monkeypatch):
-    if request.param == "compiled":
-        pytest.importorskip("numba")
-    monkeypatch.setattr(spectral, "HAVE_PEAK_FUSED", request.param == "compiled")
-    return request.param
-
-
 @pytest.mark.parametrize("modes, trap_error, n_max", CASES)
 def test_close_modes_integrated_within_2e5(twin, modes, trap_error, n_max):
     p = two_modes(GRID, modes)

@@ -44,17 +44,6 @@ def _sdof_grid(n):
     return np.concatenate([[0.0], np.geomspace(1.0, 1e4, n)])
 
 
-@pytest.fixture(params=["numpy", "compiled"])
-def twin(request, monkeypatch):
-    """Run a test with the numpy twin of the peak corrections, then with the compiled one."""
-    from impmob_uq.physics import spectral
-
-    if request.param == "compiled":
-        pytest.importorskip("numba")
-    monkeypatch.setattr(spectral, "HAVE_PEAK_FUSED", request.param == "compiled")
-    return request.param
-
-
 @pytest.mark.parametrize("n, tol", [(80, 5e-5), (120, 3e-5), (200, 1e-5)])
 def test_miles_exact_mean_square_on_coarse_grids_at_any_offset(n, tol, twin):
     # Q = 50 (half-width 1 % of fn) on 80-200 log points over four decades: steps of 12.4, 8.0

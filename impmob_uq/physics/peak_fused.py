@@ -253,26 +253,17 @@ def _row(f, x, q, ra, rb, row, edge_k, edge_tau, edge_f, tol, resolved_steps, wi
             continue
         ok, keep_i, c_i, z_i, keep_j, c_j, z_j = _fit_pair(f, x, row, mx[k], mx[k + 1], tol, resolved_steps)
         if ok:
-            mk[k] = keep_i
-            mc[k] = c_i
-            mz[k] = z_i
-            mk[k + 1] = keep_j
-            mc[k + 1] = c_j
-            mz[k + 1] = z_j
-            mp[k] = True
-            mp[k + 1] = True
+            mk[k], mc[k], mz[k] = keep_i, c_i, z_i
+            mk[k + 1], mc[k + 1], mz[k + 1] = keep_j, c_j, z_j
+            mp[k] = mp[k + 1] = True
             taken = k + 1
     for k in range(n_max):  # two modes under one maximum
         if mk[k] or mp[k]:
             continue
         ok, keep_i, c_i, z_i, keep_j, c_j, z_j = _fit_pair(f, x, row, mx[k], mx[k], tol, resolved_steps)
         if ok:
-            mk[k] = keep_i
-            mc[k] = c_i
-            mz[k] = z_i
-            mk2[k] = keep_j
-            mc2[k] = c_j
-            mz2[k] = z_j
+            mk[k], mc[k], mz[k] = keep_i, c_i, z_i
+            mk2[k], mc2[k], mz2[k] = keep_j, c_j, z_j
     # the remainder at the grid's three end points: the PSD less the models whose run reaches that end
     ra0, ra1, ra2 = row[0], row[1], row[2]
     rb0, rb1, rb2 = row[n - 3], row[n - 2], row[n - 1]
