@@ -19,7 +19,9 @@ same band. Points count as ``common + E`` (``total``, ``/1200``: the ratio to th
 ``two_dof`` and ``metop_panel_fe`` have no parameters (nominal only). The acoustic study's
 fine grid has 16000 points (as bench_adaptive_grid.py: its field costs about 0.1-0.3 ms per
 sample and frequency); its own points are solved by the acoustic path on per-sample frequencies.
-With metop_panel_equipment, rows on its measured unit follow (:func:`measured_rows`): the
+With metop_panel_uq, a last line gives the wall time per sample of the refined rms against the
+1200-point trapezoid in the same run (:func:`cost_row`). With metop_panel_equipment, rows on its
+measured unit follow (:func:`measured_rows`): the
 refinement with the noise-free model on the same lines, and the 1 % noise's own scatter.
 Run:  python benchmarks/bench_refine.py [study ...] [--common 250] [--points 150] [--held 64]
 [--quadrature peak]
@@ -156,6 +158,39 @@ def measured_rows(commons=(250,), points=(150,), n_held=64, quadrature="peak"):
     return out
 
 
+def cost_row(name="metop_panel_uq", common=250, points=150, n_held=64, quadrature="peak", repeat=5):
+    """Wall time per held-out sample of the refined rms (common grid, own points, indicator, union
+    rule) against the trapezoid rule on the issue's 1200-point log grid, best of ``repeat``
+    alternating runs in the same process: (ms plain, ms refined)."""
+    from bench_adaptive_grid import HELD_SEED
+    from impmob_uq.uq.apply import apply_samples
+
+    st = load_study(STUDIES / f"{name}.toml")
+    unit = np.random.default_rng(HELD_SEED).random((n_held, st.space.dimension))
+    held = apply_samples(st.system, st.bindings(), st.space.transform(unit))[0]
+    lo, hi = st.frequency.min_hz, st.frequency.max_hz
+    f_plain, f_common = np.geomspace(lo, hi, 1200), np.geomspace(lo, hi, common)
+
+    def plain():
+        return np.trapezoid(solve(held, f_plain, check_truncation=False).psd, f_plain, axis=-2)
+
+    def refined():
+        p = solve(held, f_common, check_truncation=False).psd
+        return refine(f_common, p, lambda fe: solve(held, fe, check_truncation=False).psd, points,
+                      quadrature=quadrature)[0]
+
+    plain(), refined()  # compile and warm
+    tp, tr = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        plain()
+        t1 = time.perf_counter()
+        refined()
+        tp.append(t1 - t0)
+        tr.append(time.perf_counter() - t1)
+    return 1e3 * min(tp) / n_held, 1e3 * min(tr) / n_held
+
+
 def main(names=ALL, commons=(250,), points=(150,), n_held=64, quadrature="peak"):
     print(f"{'study':<32} {'common':>6} {'E':>4} {'total':>5} {'/1200':>5} {'held max':>8} {'held p95':>8} "
           f"{'common only':>11} {'nominal':>8} {'us/pt':>6} {'us/pt c':>7}", flush=True)
@@ -171,6 +206,10 @@ def main(names=ALL, commons=(250,), points=(150,), n_held=64, quadrature="peak")
             print("  measured unit SSPA-A (1 % noise per line): held-out samples, largest / 95th percentile")
             for label, err in measured_rows(commons, points, n_held, quadrature):
                 print(f"    {label:<62} {err.max():8.1e} {np.quantile(err, 0.95):8.1e}", flush=True)
+    if "metop_panel_uq" in names:
+        tp, tr = cost_row("metop_panel_uq", commons[0], points[0], n_held, quadrature)
+        print(f"metop_panel_uq per sample: 1200-point trapezoid {tp:.3f} ms, {commons[0]} + {points[0]} refined "
+              f"{tr:.3f} ms, ratio {tr / tp:.2f}", flush=True)
     return rows
 
 
