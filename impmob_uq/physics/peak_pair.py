@@ -18,12 +18,15 @@ and solved by Gaussian elimination with partial pivoting) over the two maxima an
 ``max(2, (9 - gap) // 2)`` points beyond each (nine points or more); the roots by Newton's method
 from each maximum, the second after deflating the first's real quadratic factor.
 
-The pair is kept when both roots in the upper half plane are found, each mode's ``sqrt(Re z)``
+Only maxima standing :data:`PROMINENCE` times above the window's ends are tried (the ripple of a
+noisy measured apparent mass makes many maxima whose single fits fail). The pair is kept when both roots in the upper half plane are found, each mode's ``sqrt(Re z)``
 lies between its maximum's neighbours, and the model reproduces every point of the window within
 the single fit's tolerance; a mode whose half-width exceeds the resolved limit gets no correction.
 
 Plain Python on scalars and small arrays: the numpy twin calls :func:`fit_pair` per candidate
-pair (they are few), the compiled twin (:mod:`impmob_uq.physics.peak_fused`) compiles this same
+(about 0.3 ms each: a few per row on a noisy measured apparent mass, 1.3 s for 816 rows of
+metop_panel_equipment against 0.04 s without the stage; few elsewhere; the extra ``fast`` makes
+it microseconds), the compiled twin (:mod:`impmob_uq.physics.peak_fused`) compiles this same
 function with numba, so the two agree to rounding.
 
 Developers: numba caches ``peak_fused._row`` with this function compiled into it, and its cache
@@ -43,6 +46,8 @@ PAIR_GAP = 4
 #: the model, fitted on its window, must also predict this many points beyond each end (eight
 #: coefficients on nine or more points leave the fit itself little to prove)
 CHECK_POINTS = 2
+#: the maxima must stand this many times above the window's ends
+PROMINENCE = 2.0
 #: Newton iterations on each root at most
 NEWTON_STEPS = 60
 
@@ -57,10 +62,13 @@ def fit_pair(f, x, q, i, j, tol, resolved_steps):
     n = f.size
     nothing = (False, False, 0j, 0j, False, 0j, 0j)
     gap = j - i
-    half = max(2, (9 - gap) // 2)
+    half = max(2, (9 - gap) // 2)  # nine points or more
     a = i - half
     b = j + half
     if gap == 1 or gap < 0 or a < 0 or b > n - 1:
+        return nothing
+    edge = max(q[a], q[b])  # a resonance, not the ripple of noisy data (spectral._fit_pairs filters alike)
+    if not (q[i] > PROMINENCE * edge and q[j] > PROMINENCE * edge):
         return nothing
     xc = x[i]
     sigma = 0.0

@@ -41,6 +41,7 @@ import numpy as np
 
 from impmob_uq.errors import InputError, ShapeError
 from impmob_uq.physics.peak_pair import PAIR_GAP, fit_pair
+from impmob_uq.physics.peak_pair import PROMINENCE as PAIR_PROMINENCE
 
 try:
     from impmob_uq.physics import peak_fused as _peak_fused
@@ -430,8 +431,18 @@ def _fit_pairs(f, x, q, row, centre, keep, c, z):
     Returns ``(row, centre, keep, c, z)``, in the order in which the compiled twin sums the
     corrections.
     """
+    n = f.size
+
+    def tried(i, j, r):  # fit_pair's own window and prominence tests, for all candidates at once
+        half = np.maximum(2, (9 - (j - i)) // 2)
+        a, b = i - half, j + half
+        inside = (a >= 0) & (b <= n - 1)
+        edge = np.maximum(q[r, np.clip(a, 0, n - 1)], q[r, np.clip(b, 0, n - 1)])
+        return inside & (q[r, i] > PAIR_PROMINENCE * edge) & (q[r, j] > PAIR_PROMINENCE * edge)
+
     gap = np.diff(centre)
     cand = np.flatnonzero((row[1:] == row[:-1]) & (gap >= 2) & (gap <= PAIR_GAP) & ~(keep[1:] & keep[:-1]))
+    cand = cand[tried(centre[cand], centre[cand + 1], row[cand])]
     paired = np.zeros(centre.size, bool)
     taken = -1
     for k in cand:
@@ -445,7 +456,8 @@ def _fit_pairs(f, x, q, row, centre, keep, c, z):
             paired[k] = paired[k + 1] = True
             taken = k + 1
     second = []
-    for k in np.flatnonzero(~keep & ~paired):
+    single = np.flatnonzero(~keep & ~paired)
+    for k in single[tried(centre[single], centre[single], row[single])]:
         ok, keep_i, c_i, z_i, keep_j, c_j, z_j = fit_pair(f, x, q[row[k]], centre[k], centre[k],
                                                           PEAK_FIT_TOLERANCE, PEAK_RESOLVED_STEPS)
         if ok:
