@@ -19,9 +19,13 @@ and solved by Gaussian elimination with partial pivoting) over the two maxima an
 from each maximum, the second after deflating the first's real quadratic factor.
 
 Only maxima standing :data:`PROMINENCE` times above the window's ends are tried (the ripple of a
-noisy measured apparent mass makes many maxima whose single fits fail). The pair is kept when both roots in the upper half plane are found, each mode's ``sqrt(Re z)``
-lies between its maximum's neighbours, and the model reproduces every point of the window within
-the single fit's tolerance; a mode whose half-width exceeds the resolved limit gets no correction.
+noisy measured apparent mass makes many maxima whose single fits fail). The pair is kept when
+both roots in the upper half plane are found, each mode's ``sqrt(Re z)`` lies between its
+maximum's neighbours, and the model reproduces every point of the window and :data:`CHECK_POINTS`
+beyond each end within the single fit's tolerance; a mode whose half-width exceeds the resolved
+limit gets no correction. One maximum over two modes (``i == j``, a window of four points each
+side) is kept when one mode lies between the maximum's neighbours and the other within three
+points of it, or beyond them but resolved (the background's pole, left to the trapezoid rule).
 
 Plain Python on scalars and small arrays: the numpy twin calls :func:`fit_pair` per candidate
 (about 0.3 ms each: a few per row on a noisy measured apparent mass, 1.3 s for 816 rows of
@@ -53,7 +57,8 @@ NEWTON_STEPS = 60
 
 
 def fit_pair(f, x, q, i, j, tol, resolved_steps):
-    """Two-mode model of the sampled maxima ``i < j`` of row ``q`` on the grid ``f`` (``x = f**2``).
+    """Two-mode model of the sampled maxima ``i < j`` (or one maximum, ``i == j``) of row ``q`` on the
+    grid ``f`` (``x = f**2``).
 
     Returns ``(ok, keep_i, c_i, z_i, keep_j, c_j, z_j)``: ``ok`` the pair is accepted (module
     docstring); ``keep_*`` its mode at that maximum gets a correction (not resolved); the
