@@ -667,11 +667,11 @@ def _peak_block(f, q, e):
     with np.errstate(invalid="ignore"):
         g_a = _pole_antiderivative(f_a, c, z)
         corr = np.where(has, _pole_antiderivative(f_b, c, z) - g_a - trap.sum(axis=1), 0.0)
+        ja = centre - half + first  # global index of the run's first point
+        jb = ja + count  # ... and of its last
         if PEAK_TAIL_TERMS:
             # beyond the run, where the grid goes on, the model is smooth: its trapezoid error
             # there is the Euler-Maclaurin end term, h**2 / 12 times the slope at the run's end
-            ja = centre - half + first  # global index of the run's first point
-            jb = ja + count  # ... and of its last
             h_a = np.where(ja > 0, f[np.clip(ja, 1, n - 1)] - f[np.clip(ja - 1, 0, n - 2)], 0.0)
             h_b = np.where(jb < n - 1, f[np.clip(jb + 1, 1, n - 1)] - f[np.clip(jb, 0, n - 2)], 0.0)
             tail_a = np.where(has, -h_a**2 * _pole_slope(f_a, c, z) / 12.0, 0.0)  # the grid before the run
@@ -682,12 +682,12 @@ def _peak_block(f, q, e):
     np.add.at(total, row, corr)  # the peaks in order, row by row
     end_a = end_b = None
     if PEAK_END_TERMS and n >= 3:
-        end_a, end_b = _end_terms(f, q, row, c, z, has, centre - half + first, centre - half + first + count)
+        end_a, end_b = _end_terms(f, q, row, c, z, has, ja, jb)
         total = total + end_a + end_b
     if e is None:
         return total, None
     cum = np.concatenate([np.zeros((centre.size, 1)), np.cumsum(trap, axis=1)], axis=1)  # (K, 2J + 1)
-    j0 = centre - half + first  # global interval index of the run's start
+    j0 = ja  # global interval index of the run's start
     j1 = j0 + count - 1
 
     def at(edge):  # the correction from f[0] to edge, (M,)
